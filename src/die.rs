@@ -270,10 +270,30 @@ pub struct DieGeometry {
     chains: Vec<Chain>,
 }
 
+/// The nearest wall-surface point to a position ([`DieGeometry::surface`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfacePoint {
+    /// Signed distance: positive on the channel (material) side, negative inside the steel.
+    pub distance: f64,
+    /// The nearest surface point.
+    pub point: DVec2,
+    /// Unit normal into the channel.
+    pub normal: DVec2,
+    /// The nearest point is the open end of a wall (the channel's entry or exit), where
+    /// "behind the wall" is not defined.
+    pub open_end: bool,
+}
+
 impl DieGeometry {
     /// Distance from the nearest wall surface; positive inside the channel (material side),
     /// negative inside the die steel.
     pub fn signed_distance(&self, p: DVec2) -> f64 {
+        self.surface(p).map_or(f64::INFINITY, |s| s.distance)
+    }
+
+    /// The nearest point of the wall surfaces to `p`, with the signed distance and the unit
+    /// normal there (pointing into the channel; at a joint of two pieces, their mean).
+    pub fn surface(&self, p: DVec2) -> Option<SurfacePoint> {
         let mut best: Option<(f64, usize, usize, DVec2, Loc)> = None;
         for (ci, chain) in self.chains.iter().enumerate() {
             for (pi, prim) in chain.prims.iter().enumerate() {
@@ -283,19 +303,23 @@ impl DieGeometry {
                 }
             }
         }
-        let Some((d, ci, pi, q, loc)) = best else {
-            return f64::INFINITY;
-        };
+        let (d, ci, pi, q, loc) = best?;
         let chain = &self.chains[ci];
         let n = chain.len();
-        let pseudo = match loc {
-            Loc::Interior => chain.normal(chain.prims[pi].tangent_at_point(q)),
-            Loc::Start if pi > 0 => chain.normal_end(pi - 1) + chain.normal_start(pi),
-            Loc::Start => chain.normal_start(pi),
-            Loc::End if pi + 1 < n => chain.normal_end(pi) + chain.normal_start(pi + 1),
-            Loc::End => chain.normal_end(pi),
+        let (pseudo, open_end) = match loc {
+            Loc::Interior => (chain.normal(chain.prims[pi].tangent_at_point(q)), false),
+            Loc::Start if pi > 0 => (chain.normal_end(pi - 1) + chain.normal_start(pi), false),
+            Loc::Start => (chain.normal_start(pi), true),
+            Loc::End if pi + 1 < n => (chain.normal_end(pi) + chain.normal_start(pi + 1), false),
+            Loc::End => (chain.normal_end(pi), true),
         };
-        if (p - q).dot(pseudo) >= 0.0 { d } else { -d }
+        let distance = if (p - q).dot(pseudo) >= 0.0 { d } else { -d };
+        Some(SurfacePoint {
+            distance,
+            point: q,
+            normal: pseudo.normalize_or_zero(),
+            open_end,
+        })
     }
 
     /// Whether the point is on the material side of the walls (signed distance > 0).

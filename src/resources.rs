@@ -151,6 +151,11 @@ pub struct NeighborList {
     pub bidx: Vec<u32>,
     /// Boundary positions at the last rebuild.
     pub bx_build: Vec<DVec2>,
+    /// Start of each particle's row in `didx` (len n + 1).
+    pub dstart: Vec<u32>,
+    /// Repulsion candidates within the list radius, any body: the invalid particles near a
+    /// valid one; every particle (valid or not) near an invalid one.
+    pub didx: Vec<u32>,
     /// Rebuilds so far.
     pub rebuilds: u64,
     /// Force a rebuild at the next step (set when validity changes).

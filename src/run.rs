@@ -384,6 +384,54 @@ fn series_row(sim: &Simulation, st: &State) -> Vec<f64> {
 
 /// Runs a simulation to its end (or a limit), writing outputs under `opts.out`.
 pub fn run(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunReport> {
+    on_awake_pool(|| run_on_pool(sim, opts))
+}
+
+/// Runs `f` on a worker of the current rayon pool while the pool's other workers stay awake.
+///
+/// **Decision (speed)**: a step runs about twenty short parallel loops (50–300 µs each at
+/// 8,000 particles). Started from outside the pool, each loop injected a job and woke a pool
+/// thread (a futex wake and a context switch: 17 % of a 1-thread fe_can run in `perf`); between
+/// loops, idle workers fall asleep after a few dozen yields and the next loop waits for the
+/// wake-up. So `f` runs on a worker, and every other worker runs a job that polls the pool
+/// for work ([`rayon::yield_now`]) until `f` returns, yielding the core to the OS between polls.
+/// It does not change what is computed: the pair passes are cut into the same blocks on any
+/// number of threads.
+pub fn on_awake_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let done = AtomicBool::new(false);
+    rayon::scope(|s| {
+        let main = rayon::current_thread_index();
+        for _ in 1..rayon::current_num_threads() {
+            let done = &done;
+            s.spawn(move |_| {
+                // A poller that lands on `f`'s own thread would block it: leave at once.
+                if rayon::current_thread_index() == main {
+                    return;
+                }
+                let mut idle = 0u32;
+                while !done.load(Ordering::Acquire) {
+                    match rayon::yield_now() {
+                        Some(rayon::Yield::Executed) => idle = 0,
+                        _ => {
+                            idle += 1;
+                            if idle.is_multiple_of(64) {
+                                std::thread::yield_now();
+                            } else {
+                                std::hint::spin_loop();
+                            }
+                        }
+                    }
+                }
+            });
+        }
+        let r = f();
+        done.store(true, Ordering::Release);
+        r
+    })
+}
+
+fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunReport> {
     let sc = sim.scene.scene.clone();
     let stroke_end = sc.punch.as_ref().map_or(f64::INFINITY, |p| p.stroke_time());
     let end = opts.until.unwrap_or(sc.run.end_time).min(stroke_end);
@@ -603,6 +651,14 @@ pub fn run(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunReport>
         "max_ke_ie_ratio": max_ke_ie,
         "peak_punch_force_n_per_m": punch_idx.map(|_| peak_punch),
         "wall_crossings": crossed.len(),
+        "wall_guard": sim.world.get_resource::<crate::systems::wall_guard::WallGuard>().map(|g| serde_json::json!({
+            "corrections": g.corrections,
+            "particles": g.particles.len(),
+            "max_depth_m": g.max_depth,
+            "first": g.first.map(|(step, time, particle, depth)| serde_json::json!({
+                "step": step, "time": time, "particle": particle, "depth_m": depth,
+            })),
+        })),
         "probes": probes.0,
         "mean_probe_eq_strain": probes.1,
     });

@@ -202,6 +202,13 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         reason: Some("internal energy is reported in the time series".into()),
     });
     v.push(core("integrate", SphSet::Integrate));
+    if sc.die.is_some() {
+        v.push(PlannedSystem {
+            name: "wall_guard",
+            set: SphSet::Integrate,
+            reason: Some("die walls are impenetrable: particles behind them are put back".into()),
+        });
+    }
     v.push(core("diagnostics", SphSet::Diagnostics));
     v.sort_by_key(|s| SphSet::ORDER.iter().position(|o| *o == s.set));
     SchedulePlan { systems: v }
@@ -305,6 +312,12 @@ pub fn add_planned(s: &mut Schedule, plan: &SchedulePlan, world: &mut World, pro
             "repulsion" => add_one(s, repulsion::repulsion, set, pr),
             "energy" => add_one(s, energy::energy, set, pr),
             "integrate" => add_one(s, integrate::integrate, set, pr),
+            "wall_guard" => add_one(
+                s,
+                wall_guard::wall_guard.after(integrate::integrate),
+                set,
+                pr,
+            ),
             "diagnostics" => add_one(s, diagnostics::diagnostics, set, pr),
             other => panic!("plan names unknown system `{other}`"),
         }

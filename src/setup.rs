@@ -293,6 +293,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
     world.insert_resource(tracked);
     if let Some(g) = die {
         world.insert_resource(Die(g));
+        world.insert_resource(crate::systems::wall_guard::WallGuard::default());
     }
     world
 }

@@ -14,3 +14,4 @@ pub mod repulsion;
 pub mod strain_rate;
 pub mod time_step;
 pub mod wall_contact;
+pub mod wall_guard;

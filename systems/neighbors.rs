@@ -11,7 +11,9 @@
 //!
 //! SPH pairs are only formed within one body and between valid particles (physics.md §2.1);
 //! each particle also lists the boundary particles within the list radius for the penalty
-//! contact.
+//! contact, the valid particles of other bodies for body contact, and the repulsion
+//! candidates of [`crate::systems::repulsion`] (invalid particles near a valid one, every
+//! particle near an invalid one). Debris moves with the rest: the skin test covers it.
 //!
 //! Reference: L. Verlet, Phys. Rev. 159 (1967) 98 (neighbour lists with a skin).
 
@@ -183,16 +185,25 @@ fn rebuild(
     let other = |i: usize, j: usize| {
         dmg[j].valid && part[j].body != part[i].body && (x[i] - x[j]).length_squared() < r2
     };
-    // Pass 1: counts (SPH, cross-body, boundary) to size the fixed-stride lists.
-    let counts: Vec<[u32; 3]> = (0..n)
+    // Repulsion candidates (systems/repulsion.rs): invalid j near a valid i; any j near an
+    // invalid i.
+    let debris = |i: usize, j: usize| {
+        j != i && !(dmg[i].valid && dmg[j].valid) && (x[i] - x[j]).length_squared() < r2
+    };
+    let any_invalid = dmg.iter().any(|d| !d.valid);
+    // Pass 1: counts (SPH, cross-body, boundary, repulsion) to size the lists.
+    let counts: Vec<[u32; 4]> = (0..n)
         .into_par_iter()
         .map(|i| {
-            let mut c = [0u32; 3];
+            let mut c = [0u32; 4];
             if dmg[i].valid {
                 grid.for_near(x[i], |j| {
                     c[0] += same(i, j) as u32;
                     c[1] += other(i, j) as u32;
+                    c[3] += (any_invalid && debris(i, j)) as u32;
                 });
+            } else {
+                grid.for_near(x[i], |j| c[3] += debris(i, j) as u32);
             }
             bgrid.for_near(x[i], |b| {
                 c[2] += ((x[i] - bx[b]).length_squared() < r2) as u32;
@@ -216,6 +227,14 @@ fn rebuild(
     nl.bcount.clear();
     nl.bcount.extend(counts.iter().map(|c| c[2]));
     nl.pairs.resize(total as usize, 0);
+    nl.dstart.clear();
+    nl.dstart.push(0);
+    let mut dtotal = 0u32;
+    for c in &counts {
+        dtotal += c[3];
+        nl.dstart.push(dtotal);
+    }
+    nl.didx.resize(dtotal as usize, 0);
     // At least one slot per particle, so that the chunked loops below see every particle.
     nl.cidx.resize(n * cstride.max(1), 0);
     nl.bidx.resize(n * bstride.max(1), 0);
@@ -228,14 +247,23 @@ fn rebuild(
         rows.push(row);
         rest = r;
     }
+    let mut drows: Vec<&mut [u32]> = Vec::with_capacity(n);
+    let mut rest = &mut nl.didx[..];
+    for c in &counts {
+        let (row, r) = rest.split_at_mut(c[3] as usize);
+        drows.push(row);
+        rest = r;
+    }
     nl.reach.resize(n, 0);
     rows.into_par_iter()
+        .zip(drows)
         .zip(nl.reach.par_iter_mut())
         .zip(nl.cidx.par_chunks_mut(cstride.max(1)))
         .zip(nl.bidx.par_chunks_mut(bstride.max(1)))
         .enumerate()
-        .for_each(|(i, (((row, reach), crow), brow))| {
+        .for_each(|(i, ((((row, drow), reach), crow), brow))| {
             *reach = i as u32;
+            let mut cd = 0;
             if dmg[i].valid {
                 let (mut c, mut cc) = (0, 0);
                 grid.for_near(x[i], |j| {
@@ -246,6 +274,17 @@ fn rebuild(
                     } else if other(i, j) {
                         crow[cc] = j as u32;
                         cc += 1;
+                    }
+                    if any_invalid && debris(i, j) {
+                        drow[cd] = j as u32;
+                        cd += 1;
+                    }
+                });
+            } else {
+                grid.for_near(x[i], |j| {
+                    if debris(i, j) {
+                        drow[cd] = j as u32;
+                        cd += 1;
                     }
                 });
             }

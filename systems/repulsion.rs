@@ -47,18 +47,20 @@
 //! dx = 0.5 mm, 1540 of 1568 core particles failed between t = 0.36 ms (first failure) and
 //! 0.56 ms, when a can particle thrown out of the exit stopped the run.
 //!
-//! Pairs: invalid particles are not in the SPH lists, and they are few, so the system hashes
-//! them into cells of size r₀ every step (counting sort into a spatial hash whose table has
-//! ≥ 2 slots per invalid particle: memory does not grow with how far debris has flown) and
-//! every valid particle looks up its 3 × 3 cells. The buffers persist in a `Local`, so a step
-//! allocates nothing once they have grown.
+//! Pairs: the neighbour list keeps, beside the SPH and contact lists, the repulsion candidates
+//! within the list radius (`NeighborList::{dstart, didx}`): the invalid particles near each
+//! valid one and every particle near an invalid one. Each particle then gathers its own
+//! acceleration, the reactions included, with no write to a neighbour. **Decision (speed)**:
+//! before, the system hashed the invalid particles into cells every step and every particle
+//! looked up its 3 × 3 cells: 15.5 % of a fe_can run's system time once 2,500 particles had
+//! failed (`--profile`, first 1.6 ms of the stroke), against 0.2 % in the first 1,500 steps.
 //!
 //! References: J.J. Monaghan, J. Comput. Phys. 110 (1994) 399 (repulsive boundary force);
 //! the paper's eq. (19) and §2.2.
 
 use crate::components::{Acceleration, Damage, Kinematics, Material, Particle};
 use crate::particle_table;
-use crate::resources::SimConfig;
+use crate::resources::{NeighborList, SimConfig};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -72,103 +74,6 @@ use rayon::prelude::*;
 /// debris from closing in below one spacing.
 pub const R0_OVER_DX: f64 = 1.0;
 
-/// Spatial hash of the invalid particles, rebuilt every step; kept between steps so that its
-/// buffers are reused.
-#[derive(Default)]
-pub struct DebrisGrid {
-    /// Table rows of the invalid particles.
-    rows: Vec<u32>,
-    /// Hash slot of each entry of `rows`.
-    slot: Vec<u32>,
-    /// Start of each hash slot in `order` (len slots + 1).
-    start: Vec<u32>,
-    /// Table rows sorted by hash slot.
-    order: Vec<u32>,
-    /// Fill cursor per slot while sorting.
-    fill: Vec<u32>,
-    /// `slots − 1` (the table size is a power of two).
-    mask: usize,
-    /// 1 / cell size.
-    inv_cell: f64,
-    /// Valid particles that have at least one invalid particle within r₀.
-    near: Vec<bool>,
-}
-
-#[inline(always)]
-fn cell(p: DVec2, inv_cell: f64) -> (i64, i64) {
-    (
-        (p.x * inv_cell).floor() as i64,
-        (p.y * inv_cell).floor() as i64,
-    )
-}
-
-#[inline(always)]
-fn hash(c: (i64, i64), mask: usize) -> usize {
-    // Teschner et al. (2003) primes.
-    ((c.0.wrapping_mul(73_856_093) ^ c.1.wrapping_mul(19_349_663)) as u64 as usize) & mask
-}
-
-impl DebrisGrid {
-    /// Hashes the invalid particles of `kin` into cells of size `cell_size`.
-    fn build(&mut self, kin: &[Kinematics], dmg: &[Damage], cell_size: f64) {
-        self.rows.clear();
-        self.rows.extend(
-            dmg.iter()
-                .enumerate()
-                .filter(|(i, d)| !d.valid && kin[*i].x.is_finite())
-                .map(|(i, _)| i as u32),
-        );
-        let slots = (2 * self.rows.len()).next_power_of_two().max(1);
-        self.mask = slots - 1;
-        self.inv_cell = 1.0 / cell_size;
-        self.start.clear();
-        self.start.resize(slots + 1, 0);
-        self.slot.clear();
-        for &r in &self.rows {
-            let s = hash(cell(kin[r as usize].x, self.inv_cell), self.mask);
-            self.slot.push(s as u32);
-            self.start[s + 1] += 1;
-        }
-        for s in 0..slots {
-            self.start[s + 1] += self.start[s];
-        }
-        self.fill.clear();
-        self.fill.extend_from_slice(&self.start[..slots]);
-        self.order.clear();
-        self.order.resize(self.rows.len(), 0);
-        for (k, &r) in self.rows.iter().enumerate() {
-            let s = self.slot[k] as usize;
-            self.order[self.fill[s] as usize] = r;
-            self.fill[s] += 1;
-        }
-    }
-
-    /// Calls `f(j)` for every invalid row j hashed into the 3 × 3 cells around `p` (a slot
-    /// shared by two cells is visited once, so no j is reported twice).
-    #[inline(always)]
-    fn for_near(&self, p: DVec2, mut f: impl FnMut(usize)) {
-        if self.rows.is_empty() {
-            return;
-        }
-        let (cx, cy) = cell(p, self.inv_cell);
-        let mut seen = [usize::MAX; 9];
-        let mut n = 0;
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let s = hash((cx + dx, cy + dy), self.mask);
-                if seen[..n].contains(&s) {
-                    continue;
-                }
-                seen[n] = s;
-                n += 1;
-                for &j in &self.order[self.start[s] as usize..self.start[s + 1] as usize] {
-                    f(j as usize);
-                }
-            }
-        }
-    }
-}
-
 /// Adds the repulsion (19) of invalid particles to valid particles, and its reaction to the
 /// invalid ones.
 pub fn repulsion(
@@ -180,7 +85,7 @@ pub fn repulsion(
         &mut Acceleration,
     )>,
     cfg: Res<SimConfig>,
-    mut grid: Local<DebrisGrid>,
+    nl: Res<NeighborList>,
 ) {
     let Some((kin, part, mat, dmg, mut acc)) = particle_table!(q) else {
         return;
@@ -192,10 +97,6 @@ pub fn repulsion(
     let r0 = R0_OVER_DX * cfg.dx;
     let k = cfg.wall_penalty;
 
-    grid.build(kin, dmg, r0);
-    let mut near = std::mem::take(&mut grid.near);
-    near.clear();
-    near.resize(kin.len(), false);
     // Acceleration of a valid particle with wave speed `cl` at xᵢⱼ from an invalid one whose
     // contact distance is `r0`.
     let dx2 = cfg.dx * cfg.dx;
@@ -216,110 +117,51 @@ pub fn repulsion(
         let r = dmg[j].debris_r0;
         if r > 0.0 { r.min(r0) } else { r0 }
     };
-
-    // Valid particles: the push of every invalid particle within r₀.
-    let g = &*grid;
-    acc.par_iter_mut()
-        .zip(near.par_iter_mut())
-        .enumerate()
-        .for_each(|(i, (out, nr))| {
-            if !dmg[i].valid || part[i].fixed {
-                return;
-            }
-            let xi = kin[i].x;
-            let mut a = DVec2::ZERO;
-            g.for_near(xi, |j| {
+    // Candidates from the neighbour list: the invalid particles near a valid one, every
+    // particle near an invalid one. A particle that failed in this step's damage system is
+    // not in them before the next rebuild (its failure marks the list dirty); its contact
+    // distance is its nearest spacing at this step's positions, so it exerts no force yet.
+    if nl.dstart.len() != kin.len() + 1 {
+        return;
+    }
+    let (ds, di) = (&nl.dstart, &nl.didx);
+    // Each particle gathers its own acceleration: the push on a valid particle; on an
+    // invalid one the reactions of the valid particles it pushes (aⱼ −= (mᵢ/mⱼ) fᵢⱼ, the
+    // same fᵢⱼ bit for bit) and the debris–debris force with the reduced mass.
+    acc.par_iter_mut().enumerate().for_each(|(i, out)| {
+        let row = &di[ds[i] as usize..ds[i + 1] as usize];
+        if row.is_empty() || part[i].fixed {
+            return;
+        }
+        let xi = kin[i].x;
+        let mut a = DVec2::ZERO;
+        if dmg[i].valid {
+            for &j in row {
+                let j = j as usize;
                 if let Some(f) = pair(xi - kin[j].x, mat[i].cl, r0_of(j)) {
                     a += f;
-                    *nr = true;
                 }
-            });
-            out.a += a;
-        });
-
-    // Debris on debris: symmetric, reduced mass (each pair seen once from each side).
-    let debris: Vec<(usize, DVec2)> = g
-        .rows
-        .par_iter()
-        .map(|&i| {
-            let i = i as usize;
-            let xi = kin[i].x;
+            }
+        } else {
             let mi = part[i].mass;
-            let mut a = DVec2::ZERO;
-            if !part[i].fixed {
-                g.for_near(xi, |j| {
-                    if j == i {
-                        return;
+            for &j in row {
+                let j = j as usize;
+                if dmg[j].valid {
+                    if part[j].fixed {
+                        continue;
                     }
+                    if let Some(f) = pair(kin[j].x - xi, mat[j].cl, r0_of(i)) {
+                        a -= (part[j].mass / mi) * f;
+                    }
+                } else {
                     let cl = mat[i].cl.min(mat[j].cl);
                     if let Some(f) = pair(xi - kin[j].x, cl, r0_of(i).min(r0_of(j))) {
                         let mj = part[j].mass;
                         a += (mj / (mi + mj)) * f;
                     }
-                });
-            }
-            (i, a)
-        })
-        .collect();
-    for (i, a) in debris {
-        acc[i].a += a;
-    }
-
-    // Reactions on the invalid particles (few pairs: only rows marked `near`).
-    for i in (0..kin.len()).filter(|&i| near[i]) {
-        let xi = kin[i].x;
-        let mi = part[i].mass;
-        grid.for_near(xi, |j| {
-            if part[j].fixed {
-                return;
-            }
-            if let Some(f) = pair(xi - kin[j].x, mat[i].cl, r0_of(j)) {
-                acc[j].a -= (mi / part[j].mass) * f;
-            }
-        });
-    }
-    grid.near = near;
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The hash finds exactly the points within one cell size, each once.
-    #[test]
-    fn debris_grid_matches_brute_force() {
-        let n = 300;
-        let kin: Vec<Kinematics> = (0..n)
-            .map(|i| Kinematics {
-                x: DVec2::new(
-                    (i as f64 * 0.37).sin() * 3.0,
-                    (i as f64 * 0.11).cos() * 2.0 + 1e3,
-                ),
-                v: DVec2::ZERO,
-            })
-            .collect();
-        let dmg: Vec<Damage> = (0..n)
-            .map(|i| Damage {
-                d: 0.0,
-                valid: i % 3 != 0,
-                debris_r0: 0.0,
-            })
-            .collect();
-        let mut g = DebrisGrid::default();
-        let h = 0.4;
-        g.build(&kin, &dmg, h);
-        for p in kin.iter().map(|k| k.x) {
-            let mut found = vec![];
-            g.for_near(p, |j| {
-                if (kin[j].x - p).length() < h {
-                    found.push(j);
                 }
-            });
-            found.sort();
-            let brute: Vec<usize> = (0..n)
-                .filter(|&j| !dmg[j].valid && (kin[j].x - p).length() < h)
-                .collect();
-            assert_eq!(found, brute);
+            }
         }
-    }
+        out.a += a;
+    });
 }

@@ -223,7 +223,16 @@ fn damage_law_plans_both_with_reason_and_steps() {
 fn repulsion_world(dx: f64) -> World {
     let mut world = World::new();
     insert_config(&mut world, dx);
+    world.insert_resource(ecap_ecs::resources::NeighborList::default());
+    world.insert_resource(ecap_ecs::resources::BoundarySnapshot::default());
     world
+}
+
+/// The repulsion as the schedule runs it: after the neighbour lists that give its pairs.
+fn repulsion_schedule() -> Schedule {
+    let mut sched = Schedule::default();
+    sched.add_systems((ecap_ecs::systems::neighbors::neighbors, repulsion).chain());
+    sched
 }
 
 fn insert_config(world: &mut World, dx: f64) {
@@ -282,9 +291,7 @@ fn repulsion_pushes_valid_particles_within_r0_only() {
         b.particle.mass *= 1.0 + k as f64; // unequal masses, to check the reaction ratio
         world.spawn(b);
     }
-    let mut sched = Schedule::default();
-    sched.add_systems(repulsion);
-    sched.run(&mut world);
+    repulsion_schedule().run(&mut world);
     let a = accelerations(&mut world);
 
     let cl = spec.longitudinal_sound_speed();
@@ -335,9 +342,7 @@ fn fresh_debris_contact_distance_is_its_nearest_spacing() {
         }
         world.spawn(b);
     }
-    let mut sched = Schedule::default();
-    sched.add_systems(repulsion);
-    sched.run(&mut world);
+    repulsion_schedule().run(&mut world);
     let a = accelerations(&mut world);
     let cl = spec.longitudinal_sound_speed();
     assert_eq!(a[1], DVec2::ZERO);

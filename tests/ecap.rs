@@ -89,6 +89,7 @@ fn schedules_are_as_planned_and_unambiguous() {
             "wall_contact",
             "energy",
             "integrate",
+            "wall_guard",
             "diagnostics"
         ]
     );
@@ -107,6 +108,7 @@ fn schedules_are_as_planned_and_unambiguous() {
             "repulsion",
             "energy",
             "integrate",
+            "wall_guard",
             "diagnostics"
         ]
     );
@@ -144,5 +146,53 @@ fn reduced_resolution_ecap_run_completes() {
     assert!(
         (e - segal).abs() / segal < 0.2,
         "mean probe strain {e} vs {segal}"
+    );
+}
+
+/// The die walls are impenetrable: a particle moved behind the outer wall of the entry
+/// channel (half a spacing into the steel, moving into it) is put back on the surface in the
+/// next step, its velocity into the wall removed, and the correction is counted.
+#[test]
+fn particle_behind_a_die_wall_is_put_back_and_counted() {
+    use ecap_ecs::components::{Kinematics, Particle};
+    use ecap_ecs::systems::wall_guard::WallGuard;
+    let ls = common::load("verification/segal.ron", &[("numerics.dx", "0.001")]);
+    let mut sim = Simulation::new(ls);
+    sim.step().unwrap();
+    let w = sim.scene.scene.die.as_ref().unwrap().channel_width;
+    let dx = sim.scene.scene.numerics.dx;
+    // The billet particle closest to the outer wall of the entry channel (x = −W), halfway
+    // up the billet, moved 0.5 dx behind it.
+    let mut q = sim.world.query::<(&Particle, &mut Kinematics)>();
+    let (id, _) = q
+        .iter(&sim.world)
+        .filter(|(_, k)| k.x.y > 0.01)
+        .map(|(p, k)| (p.id, k.x.x))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    for (p, mut k) in q.iter_mut(&mut sim.world) {
+        if p.id == id {
+            k.x.x = -w - 0.5 * dx;
+            k.v = glam::DVec2::new(-3.0, -1.0);
+        }
+    }
+    sim.step().unwrap();
+    let die = &sim.world.resource::<ecap_ecs::setup::Die>().0;
+    let (x, v) = q
+        .iter(&sim.world)
+        .find(|(p, _)| p.id == id)
+        .map(|(_, k)| (k.x, k.v))
+        .unwrap();
+    assert!(
+        die.signed_distance(x) >= 0.0,
+        "still behind the wall at {x}"
+    );
+    assert!(v.x >= 0.0, "still moving into the wall: {v}");
+    let g = sim.world.resource::<WallGuard>();
+    assert_eq!(g.particles.len(), 1);
+    assert!(
+        g.max_depth > 0.3 * dx && g.max_depth < 0.7 * dx,
+        "{}",
+        g.max_depth
     );
 }
