@@ -1287,6 +1287,14 @@ mod tests {
         // Beyond the sharp outer corner: distance to the corner point.
         let sd = g.signed_distance(DVec2::new(-W - 1e-3, -W - 1e-3));
         assert!((sd + 1e-3 * 2f64.sqrt()).abs() < 1e-12, "{sd}");
+        // Behind a wall inside the die: not an open end. Beyond the end of the exit channel
+        // and below its outer wall's line, the nearest point is the wall's open end: material
+        // there has left the die (not counted as a wall crossing).
+        let s_in = g.surface(DVec2::new(0.02, -W - 1e-3)).unwrap();
+        assert!(s_in.distance < 0.0 && !s_in.open_end, "{s_in:?}");
+        assert!((s_in.normal - DVec2::Y).length() < 1e-12, "{s_in:?}");
+        let s_out = g.surface(DVec2::new(0.06 + 5e-3, -W - 3e-3)).unwrap();
+        assert!(s_out.open_end, "{s_out:?}");
         // entry_rect and distance_to_inner_corner.
         let (lo, hi) = g.entry_rect();
         assert_eq!(lo, DVec2::new(-W, 0.0));

@@ -524,7 +524,13 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
                 }
                 if let Some(die) = sim.world.get_resource::<setup::Die>() {
                     for i in 0..st.id.len() {
-                        if die.0.signed_distance(st.x[i]) < 0.0 {
+                        // Behind a wall, not beyond the open end of the entry or exit
+                        // channel (where material that left the die is not "behind" it).
+                        if die
+                            .0
+                            .surface(st.x[i])
+                            .is_some_and(|s| s.distance < 0.0 && !s.open_end)
+                        {
                             crossed.insert(st.id[i]);
                         }
                     }
