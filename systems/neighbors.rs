@@ -215,45 +215,19 @@ fn rebuild(
     let (cstride, bstride) = (max(1), max(2));
     nl.cstride = cstride;
     nl.bstride = bstride;
-    nl.start.clear();
-    nl.start.push(0);
-    let mut total = 0u32;
-    for c in &counts {
-        total += c[0];
-        nl.start.push(total);
-    }
     nl.ccount.clear();
     nl.ccount.extend(counts.iter().map(|c| c[1]));
     nl.bcount.clear();
     nl.bcount.extend(counts.iter().map(|c| c[2]));
-    nl.pairs.resize(total as usize, 0);
-    nl.dstart.clear();
-    nl.dstart.push(0);
-    let mut dtotal = 0u32;
-    for c in &counts {
-        dtotal += c[3];
-        nl.dstart.push(dtotal);
-    }
-    nl.didx.resize(dtotal as usize, 0);
+    compressed_rows(&counts, 0, &mut nl.start, &mut nl.pairs);
+    compressed_rows(&counts, 3, &mut nl.dstart, &mut nl.didx);
     // At least one slot per particle, so that the chunked loops below see every particle.
     nl.cidx.resize(n * cstride.max(1), 0);
     nl.bidx.resize(n * bstride.max(1), 0);
 
     // Pass 2: fill. The half list is cut into per-particle rows first.
-    let mut rows: Vec<&mut [u32]> = Vec::with_capacity(n);
-    let mut rest = &mut nl.pairs[..];
-    for c in &counts {
-        let (row, r) = rest.split_at_mut(c[0] as usize);
-        rows.push(row);
-        rest = r;
-    }
-    let mut drows: Vec<&mut [u32]> = Vec::with_capacity(n);
-    let mut rest = &mut nl.didx[..];
-    for c in &counts {
-        let (row, r) = rest.split_at_mut(c[3] as usize);
-        drows.push(row);
-        rest = r;
-    }
+    let rows = split_rows(&mut nl.pairs, &counts, 0);
+    let drows = split_rows(&mut nl.didx, &counts, 3);
     nl.reach.resize(n, 0);
     rows.into_par_iter()
         .zip(drows)
@@ -300,6 +274,31 @@ fn rebuild(
     nl.bx_build = bx.to_vec();
     nl.rebuilds += 1;
     nl.dirty = false;
+}
+
+/// Row starts (`start`, len n + 1) and a zeroed index buffer (`idx`) of a compressed-row list
+/// whose row lengths are `counts[i][k]`.
+fn compressed_rows(counts: &[[u32; 4]], k: usize, start: &mut Vec<u32>, idx: &mut Vec<u32>) {
+    start.clear();
+    start.push(0);
+    let mut total = 0u32;
+    for c in counts {
+        total += c[k];
+        start.push(total);
+    }
+    idx.resize(total as usize, 0);
+}
+
+/// `idx` cut into the rows of lengths `counts[i][k]`.
+fn split_rows<'a>(idx: &'a mut [u32], counts: &[[u32; 4]], k: usize) -> Vec<&'a mut [u32]> {
+    let mut rows = Vec::with_capacity(counts.len());
+    let mut rest = idx;
+    for c in counts {
+        let (row, r) = rest.split_at_mut(c[k] as usize);
+        rows.push(row);
+        rest = r;
+    }
+    rows
 }
 
 /// What a particle brings to the density and strain-rate pair sums, packed in one cache line
