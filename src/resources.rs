@@ -162,6 +162,28 @@ pub struct NeighborList {
     pub dirty: bool,
 }
 
+impl NeighborList {
+    /// Contact candidates of particle `i` (valid particles of other bodies).
+    #[inline(always)]
+    pub fn cross(&self, i: usize) -> &[u32] {
+        let s = i * self.cstride;
+        &self.cidx[s..s + self.ccount[i] as usize]
+    }
+
+    /// Boundary particles near particle `i` (indices into [`BoundarySnapshot`]).
+    #[inline(always)]
+    pub fn boundary(&self, i: usize) -> &[u32] {
+        let s = i * self.bstride;
+        &self.bidx[s..s + self.bcount[i] as usize]
+    }
+
+    /// Repulsion candidates of particle `i`.
+    #[inline(always)]
+    pub fn debris(&self, i: usize) -> &[u32] {
+        &self.didx[self.dstart[i] as usize..self.dstart[i + 1] as usize]
+    }
+}
+
 /// Boundary particle state mirrored as flat arrays for contact loops (rows of the boundary
 /// table).
 #[derive(Resource, Clone, Debug, Default)]

@@ -74,10 +74,9 @@ fn other_body_normal(
     den: &[Density],
     kernel: &CubicSpline,
 ) -> DVec2 {
-    let cs = nl.cstride;
     let xi = kin[i].x;
     let mut g = DVec2::ZERO;
-    for &j in &nl.cidx[i * cs..i * cs + nl.ccount[i] as usize] {
+    for &j in nl.cross(i) {
         let j = j as usize;
         let xij = xi - kin[j].x;
         let r = xij.length();
@@ -141,13 +140,13 @@ pub fn body_contact(
     let kernel = cfg.kernel;
     let r0 = cfg.dx;
     let k = cfg.wall_penalty;
-    let cs = nl.cstride;
     normals.resize(kin.len(), DVec2::ZERO);
     // A normal is needed only where some other-body particle is within r₀ (the pair force is
     // zero beyond it, and a pair within r₀ is within r₀ for both sides).
     normals.par_iter_mut().enumerate().for_each(|(i, n)| {
         let xi = kin[i].x;
-        let close = nl.cidx[i * cs..i * cs + nl.ccount[i] as usize]
+        let close = nl
+            .cross(i)
             .iter()
             .any(|&j| (xi - kin[j as usize].x).length_squared() < r0 * r0);
         *n = if close && dmg[i].valid {
@@ -160,7 +159,7 @@ pub fn body_contact(
     acc.par_iter_mut().enumerate().for_each(|(i, out)| {
         let (xi, mi, ci, ni) = (kin[i].x, part[i].mass, mat[i].cl, normals[i]);
         let mut f = DVec2::ZERO;
-        for &j in &nl.cidx[i * cs..i * cs + nl.ccount[i] as usize] {
+        for &j in nl.cross(i) {
             let j = j as usize;
             let e = pair_direction(xi - kin[j].x, ni, normals[j], r0);
             if e == DVec2::ZERO {

@@ -124,12 +124,11 @@ pub fn repulsion(
     if nl.dstart.len() != kin.len() + 1 {
         return;
     }
-    let (ds, di) = (&nl.dstart, &nl.didx);
     // Each particle gathers its own acceleration: the push on a valid particle; on an
     // invalid one the reactions of the valid particles it pushes (aⱼ −= (mᵢ/mⱼ) fᵢⱼ, the
     // same fᵢⱼ bit for bit) and the debris–debris force with the reduced mass.
     acc.par_iter_mut().enumerate().for_each(|(i, out)| {
-        let row = &di[ds[i] as usize..ds[i + 1] as usize];
+        let row = nl.debris(i);
         if row.is_empty() || part[i].fixed {
             return;
         }

@@ -59,7 +59,6 @@ pub fn wall_contact(
     };
     let acc = acc.bypass_change_detection();
     let nb = bounds.0.len();
-    let bs = nl.bstride;
     let r0 = cfg.wall_range;
     let inv_dx = 1.0 / cfg.dx;
     let k = cfg.wall_penalty;
@@ -74,8 +73,8 @@ pub fn wall_contact(
                 }
                 let xi = kin[i].x;
                 let dcoef = k * mat[i].cl * mat[i].cl;
-                for slot in 0..nl.bcount[i] as usize {
-                    let b = nl.bidx[i * bs + slot] as usize;
+                for &b in nl.boundary(i) {
+                    let b = b as usize;
                     let rel = xi - snap.x[b];
                     let (n, d, wt) = if snap.corner[b] {
                         // A sharp corner pushes as a point.

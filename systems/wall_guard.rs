@@ -10,12 +10,14 @@
 //!
 //! **Decision**: the wall penalty is a spring of range r₀ = dx/2 whose particles ignore
 //! material more than r₀/2 behind them (so that the wall of one channel does not reach into
-//! the other at the inner corner). Valid material never gets that deep under the ECAP loads,
-//! but debris of a cracked billet, packed by the punch against a wall with no SPH pressure
-//! to spread the load, was pushed through: 31 particles in al_can and 196 in mg_bare at
-//! dx = 0.25 mm (previous session, before this system). A rigid die is impenetrable, so the
-//! guard enforces it as a constraint (the particle-reflection wall of SPH and DEM codes)
-//! instead of stiffening the penalty for everyone, which would shorten the time step.
+//! the other at the inner corner), so a particle driven hard enough could pass. A rigid die
+//! is impenetrable, so the guard enforces it as a constraint (the particle-reflection wall of
+//! SPH and DEM codes) instead of stiffening the penalty for everyone, which would shorten the
+//! time step. It is a safety net: in the paper-resolution al_can and mg_bare runs it never
+//! acted. The 223 "crossings" of that mg_bare run were debris that had flown out of the exit
+//! channel's open end (a frame-by-frame check found none behind a wall), which
+//! `wall_crossings` then counted as behind a wall (it no longer does, see
+//! [`crate::die::SurfacePoint::open_end`]).
 //!
 //! Cost: only particles that lie behind a listed die particle's own surface within one
 //! spacing are tested against the exact surface (a handful per step at most).
@@ -69,7 +71,6 @@ pub fn wall_guard(
         return;
     }
     let kin = kin.bypass_change_detection();
-    let bs = nl.bstride;
     let dx = cfg.dx;
     let geo = &die.0;
     let hits: Vec<(usize, f64)> = kin
@@ -80,8 +81,8 @@ pub fn wall_guard(
                 return None;
             }
             // Cheap test: behind the surface of a listed die particle within one spacing.
-            let behind = (0..nl.bcount[i] as usize).any(|slot| {
-                let b = nl.bidx[i * bs + slot] as usize;
+            let behind = nl.boundary(i).iter().any(|&b| {
+                let b = b as usize;
                 let rel = k.x - snap.x[b];
                 snap.boundary[b] as usize == die_idx
                     && rel.length_squared() < dx * dx
