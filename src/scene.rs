@@ -566,6 +566,17 @@ pub fn apply_override(scene: &Scene, key: &str, value: &str) -> Result<Scene, Sc
     let new: serde_json::Value = serde_json::from_str(value)
         .or_else(|_| ron_options().from_str::<serde_json::Value>(value))
         .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+    // RON reads a bare identifier (a unit enum variant such as the axis `X`) as a unit value;
+    // the scene's JSON form spells such variants as strings.
+    let word = value.trim();
+    let bare = !word.is_empty()
+        && word != "null"
+        && word.chars().all(|c| c.is_alphanumeric() || c == '_')
+        && !word.starts_with(|c: char| c.is_ascii_digit());
+    let new = match new {
+        serde_json::Value::Null if bare => serde_json::Value::String(word.to_string()),
+        v => v,
+    };
     let mut cur = &mut root;
     let parts: Vec<&str> = key.split('.').collect();
     for (depth, part) in parts.iter().enumerate() {
@@ -968,6 +979,15 @@ Scene(
         assert_eq!(s.scene.numerics.dx, 0.0005);
         let ov = vec![("bodies.b.material".to_string(), "\"steel\"".to_string())];
         assert!(load_str(MINI, "mini.ron", &ov).is_ok());
+        // A unit enum variant given as a bare word.
+        let tracked = MINI.replace(
+            "run: RunSpec(end_time: 1e-6),",
+            "run: RunSpec(end_time: 1e-6),\n tracked: [TrackedPoint(name: \"p\", at: (0.005, 0.005))],\n measure: [Period(name: \"t\", point: \"p\", axis: Y)],",
+        );
+        let ov = vec![("measure.0.Period.axis".to_string(), "X".to_string())];
+        let s = load_str(&tracked, "mini.ron", &ov).unwrap();
+        let text = format!("{:?}", s.scene.measure);
+        assert!(text.contains("axis: X"), "{text}");
         let ov = vec![("numerics.dz".to_string(), "1".to_string())];
         let e = load_str(MINI, "mini.ron", &ov).unwrap_err().to_string();
         assert!(e.contains("no field `dz`"), "{e}");
