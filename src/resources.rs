@@ -32,6 +32,8 @@ pub struct SimConfig {
     pub wall_range: f64,
     /// Quasi-static time scale S = v_sim / v_phys (1 when the run is not sped up).
     pub time_scale: f64,
+    /// Damping of debris contacts as a fraction of critical (`numerics.debris_damping`).
+    pub debris_damping: f64,
     /// δ-SPH density diffusion coefficient δ (0: off).
     pub density_diffusion: f64,
     /// Kernel-gradient correction of the velocity gradient (strain rate and spin) and of the

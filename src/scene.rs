@@ -263,6 +263,12 @@ pub struct Numerics {
     /// the stress term of the momentum equation (Bonet & Lok 1999).
     #[serde(default)]
     pub gradient_correction: bool,
+    /// Damping of the contacts of invalid (failed) particles — debris on material, debris on
+    /// debris — as a fraction ζ of the critical damping of the contact spring (see
+    /// [`crate::systems::repulsion`]): 1 makes a debris contact perfectly inelastic along
+    /// its normal (fragments neither rebound nor stick), 0 is the paper's elastic repulsion.
+    #[serde(default = "d_one")]
+    pub debris_damping: f64,
     /// δ-SPH density diffusion δ (Molteni & Colagrossi 2009; 0 switches it off, 0.1 is usual).
     #[serde(default)]
     pub density_diffusion: f64,
@@ -716,6 +722,7 @@ fn validate(
         true,
     )?;
     c.range("numerics.wall_penalty", n.wall_penalty, 0.0, 100.0, false)?;
+    c.range("numerics.debris_damping", n.debris_damping, 0.0, 2.0, true)?;
     c.range(
         "numerics.wall_range_over_dx",
         n.wall_range_over_dx,

@@ -1,7 +1,8 @@
 //! Repulsion between invalid (failed) particles and valid material, the paper's eq. (19) in
 //! role: invalid particles leave every SPH sum and only push valid neighbours away.
 //!
-//! aᵢ = k c_L,ᵢ² (r₀ − r)/dx² · xᵢⱼ/r  for r = |xᵢⱼ| < r₀, xᵢⱼ = xᵢ − xⱼ,
+//! aᵢ = max(k c_L,ᵢ² (r₀ − r)/dx² − 2ζ (√k c_L,ᵢ/dx) vᵢⱼ·n̂, 0) n̂  for r = |xᵢⱼ| < r₀,
+//! xᵢⱼ = xᵢ − xⱼ, n̂ = xᵢⱼ/r,
 //!
 //! with i valid (any body), j invalid, r₀ = r₀,ⱼ and k = `numerics.wall_penalty`: the bounded
 //! linear penalty of the walls and of body contact.
@@ -46,6 +47,19 @@
 //! their support, took large plastic strain and failed in turn: measured in fe_can at
 //! dx = 0.5 mm, 1540 of 1568 core particles failed between t = 0.36 ms (first failure) and
 //! 0.56 ms, when a can particle thrown out of the exit stopped the run.
+//!
+//! **Decision (debris dissipation)**, `numerics.debris_damping` ζ, default 1: every contact of
+//! an invalid particle also has a dashpot along its normal, −2ζω (vᵢⱼ·n̂), ω = √k c_L/dx the
+//! spring's angular frequency, and the total push is never negative (no cohesion). The paper's
+//! repulsion is elastic, so debris kept every bit of energy a contact gave it: in mg_bare the
+//! ground billet became a gas flying out of the exit at 60–100 m/s, 80 % of the kinetic
+//! energy in the debris, and kept `max_ke_ie_ratio` above 0.08. Fragments of a crushed
+//! ductile metal do not rebound elastically; with ζ = 1 a debris–debris contact lets go at
+//! ωt = 2 with a restitution coefficient e⁻² = 0.135 (tested), and debris on valid material
+//! is damped more (ζ√(1 + mᵢ/mⱼ) for the pair). Measured in mg_bare at dx = 0.5 mm: debris
+//! share of the kinetic energy at the end 0.81 → 0.47, invalid particles 1,353 → 782,
+//! `max_ke_ie_ratio` 0.087 → 0.066. The dashpot's rate 2ζω dt ≈ 0.4 stays far inside the
+//! leap-frog limit. ζ = 0 gives the elastic law bit for bit.
 //!
 //! Pairs: the neighbour list keeps, beside the SPH and contact lists, the repulsion candidates
 //! within the list radius (`NeighborList::{dstart, didx}`): the invalid particles near each
@@ -97,10 +111,12 @@ pub fn repulsion(
     let r0 = R0_OVER_DX * cfg.dx;
     let k = cfg.wall_penalty;
 
-    // Acceleration of a valid particle with wave speed `cl` at xᵢⱼ from an invalid one whose
-    // contact distance is `r0`.
+    // Acceleration of a valid particle with wave speed `cl` at xᵢⱼ, moving at vᵢⱼ relative
+    // to an invalid one whose contact distance is `r0`.
     let dx2 = cfg.dx * cfg.dx;
-    let pair = |xij: DVec2, cl: f64, r0: f64| -> Option<DVec2> {
+    // 2ζω / c_L with ω = √k c_L/dx, the spring's angular frequency.
+    let damp = 2.0 * cfg.debris_damping * k.sqrt() / cfg.dx;
+    let pair = |xij: DVec2, vij: DVec2, cl: f64, r0: f64| -> Option<DVec2> {
         let r2 = xij.length_squared();
         if r2 >= r0 * r0 {
             return None;
@@ -109,8 +125,10 @@ pub fn repulsion(
         // Coincident points have no direction; any fixed one separates them.
         let dir = if r > 0.0 { xij / r } else { DVec2::X };
         // Stiffness k c_L²/dx² whatever r₀: a shorter contact distance must not make the
-        // spring stiffer (ω dt would approach the leap-frog limit 2 at r₀ ≈ 0.3 dx).
-        Some(k * cl * cl * (r0 - r) / dx2 * dir)
+        // spring stiffer (ω dt would approach the leap-frog limit 2 at r₀ ≈ 0.3 dx). The
+        // dashpot acts along the normal; the total never pulls (no cohesion).
+        let push = k * cl * cl * (r0 - r) / dx2 - damp * cl * vij.dot(dir);
+        Some(push.max(0.0) * dir)
     };
     // r₀ of debris row j (dx unless it failed closer than dx to a neighbour).
     let r0_of = |j: usize| {
@@ -132,12 +150,12 @@ pub fn repulsion(
         if row.is_empty() || part[i].fixed {
             return;
         }
-        let xi = kin[i].x;
+        let (xi, vi) = (kin[i].x, kin[i].v);
         let mut a = DVec2::ZERO;
         if dmg[i].valid {
             for &j in row {
                 let j = j as usize;
-                if let Some(f) = pair(xi - kin[j].x, mat[i].cl, r0_of(j)) {
+                if let Some(f) = pair(xi - kin[j].x, vi - kin[j].v, mat[i].cl, r0_of(j)) {
                     a += f;
                 }
             }
@@ -149,12 +167,13 @@ pub fn repulsion(
                     if part[j].fixed {
                         continue;
                     }
-                    if let Some(f) = pair(kin[j].x - xi, mat[j].cl, r0_of(i)) {
+                    if let Some(f) = pair(kin[j].x - xi, kin[j].v - vi, mat[j].cl, r0_of(i)) {
                         a -= (part[j].mass / mi) * f;
                     }
                 } else {
                     let cl = mat[i].cl.min(mat[j].cl);
-                    if let Some(f) = pair(xi - kin[j].x, cl, r0_of(i).min(r0_of(j))) {
+                    if let Some(f) = pair(xi - kin[j].x, vi - kin[j].v, cl, r0_of(i).min(r0_of(j)))
+                    {
                         let mj = part[j].mass;
                         a += (mj / (mi + mj)) * f;
                     }

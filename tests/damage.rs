@@ -252,6 +252,7 @@ fn insert_config(world: &mut World, dx: f64) {
         wall_range: 0.5 * dx,
         time_scale: 1.0,
         gradient_correction: false,
+        debris_damping: 0.0,
         density_diffusion: 0.0,
         dt_collapse_fraction: 1e-3,
     });
@@ -389,4 +390,91 @@ Scene(
     for (p, d) in q.iter(&sim.world) {
         assert_eq!(d.valid, p.body == 0, "particle {} of body {}", p.id, p.body);
     }
+}
+
+/// Coefficient of restitution of a head-on contact under `numerics.debris_damping` ζ: two
+/// particles (`valid` says whether the second is valid material or debris) approach at
+/// 2 m/s and are integrated through the contact with the accelerations of neighbours +
+/// repulsion (leap-frog, dt = ω⁻¹/50). Returns (separation speed) / (approach speed).
+fn restitution(zeta: f64, second_valid: bool) -> f64 {
+    let dx = 2.5e-4;
+    let mut world = repulsion_world(dx);
+    world.resource_mut::<SimConfig>().debris_damping = zeta;
+    let spec = lookup("pure_mg_calibrated").unwrap();
+    let x0 = DVec2::new(0.01, 0.02);
+    let v_in = 2.0;
+    for (k, (x, v, valid)) in [
+        (x0, DVec2::X * 0.5 * v_in, false),
+        (
+            x0 + 1.01 * dx * DVec2::X,
+            -DVec2::X * 0.5 * v_in,
+            second_valid,
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut b = bundle(k as u32, 0, &spec, x, v);
+        b.damage.valid = valid;
+        world.spawn(b);
+    }
+    let omega = spec.longitudinal_sound_speed() / dx; // √k c_L/dx with k = 1
+    let dt = 0.02 / omega;
+    let mut sched = repulsion_schedule();
+    let mut touched = false;
+    for _ in 0..20_000 {
+        {
+            let mut q = world.query::<&mut Acceleration>();
+            for mut a in q.iter_mut(&mut world) {
+                a.a = DVec2::ZERO;
+            }
+        }
+        sched.run(&mut world);
+        let mut q = world.query::<(&mut Kinematics, &Acceleration)>();
+        for (mut k, a) in q.iter_mut(&mut world) {
+            k.v += dt * a.a;
+            let v = k.v;
+            k.x += dt * v;
+        }
+        let mut q = world.query::<(&Particle, &Kinematics)>();
+        let mut s: Vec<(u32, DVec2, DVec2)> =
+            q.iter(&world).map(|(p, k)| (p.id, k.x, k.v)).collect();
+        s.sort_by_key(|e| e.0);
+        let gap = (s[1].1 - s[0].1).x;
+        touched |= gap < R0_OVER_DX * dx;
+        if touched && gap > R0_OVER_DX * dx {
+            return (s[1].2 - s[0].2).x / v_in;
+        }
+        if touched && (s[1].2 - s[0].2).x.abs() < 1e-6 * v_in {
+            return 0.0; // came to rest in contact
+        }
+    }
+    panic!("the contact did not end");
+}
+
+/// Debris contacts with ζ = 0 (the paper's elastic repulsion) give back the approach speed
+/// (e = 1 within 2 %). With the default ζ = 1 the debris–debris contact is a critically
+/// damped spring whose force never pulls: it lets go when k x + c ẋ = 0, at ωt = 2, with
+/// e = e⁻² = 0.135 (closed form; tolerance 0.01 for the time step). Debris on valid material
+/// is damped more (the dashpot is sized for the valid particle alone, so the pair's relative
+/// motion has ζ√(1 + mᵢ/mⱼ) = √2 here): e below that.
+#[test]
+fn debris_contact_damping_removes_the_rebound() {
+    for valid in [false, true] {
+        let e0 = restitution(0.0, valid);
+        assert!((e0 - 1.0).abs() < 0.02, "ζ = 0, valid {valid}: e = {e0}");
+    }
+    let e_dd = restitution(1.0, false);
+    let closed = (-2.0f64).exp();
+    assert!(
+        (e_dd - closed).abs() < 0.01,
+        "ζ = 1, debris–debris: e = {e_dd}, closed form {closed}"
+    );
+    let e_dv = restitution(1.0, true);
+    assert!(
+        (0.0..e_dd).contains(&e_dv),
+        "ζ = 1, debris–valid: e = {e_dv}"
+    );
+    let spec: ecap_ecs::scene::Numerics = ron::from_str("Numerics(dx: 0.001)").expect("defaults");
+    assert_eq!(spec.debris_damping, 1.0);
 }
