@@ -60,14 +60,15 @@ enum Cmd {
     Scenes,
 }
 
-/// Reads a scene: an existing path, or else the shipped scene of that name.
+/// Reads a scene: an existing file, or else the shipped scene of that name (a directory of
+/// the same name, such as the output of an earlier `--out fe_can`, is not a scene file).
 fn load(file: &PathBuf, set: &[String]) -> anyhow::Result<scene::LoadedScene> {
     let overrides = set
         .iter()
         .map(|s| scene::parse_override(s))
         .collect::<Result<Vec<_>, _>>()?;
     let name = file.display().to_string();
-    let text = if file.exists() {
+    let text = if file.is_file() {
         std::fs::read_to_string(file).map_err(|e| scene::SceneError::Io {
             file: name.clone(),
             message: e.to_string(),

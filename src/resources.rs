@@ -36,6 +36,9 @@ pub struct SimConfig {
     pub debris_damping: f64,
     /// δ-SPH density diffusion coefficient δ (0: off).
     pub density_diffusion: f64,
+    /// Damage softens the yield stress and failed particles become invalid
+    /// (`numerics.damage_coupling` = `Coupled`); false: damage is an indicator only.
+    pub damage_coupled: bool,
     /// Kernel-gradient correction of the velocity gradient (strain rate and spin) and of the
     /// stress term of the momentum equation.
     pub gradient_correction: bool,

@@ -588,6 +588,15 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         .world
         .get_resource::<crate::systems::damage::DamageLog>();
     let plastic = damage_log.map_or(&[][..], |l| &l.plastic_by_body[..]);
+    let hist = damage_log.map_or(&[][..], |l| &l.plastic_eta_hist_by_body[..]);
+    // D_c of each material's damage law (None: no law).
+    let critical: Vec<Option<f64>> = sim
+        .world
+        .resource::<crate::resources::MaterialTable>()
+        .entries
+        .iter()
+        .map(|(_, spec)| spec.damage.as_ref().map(|l| l.critical_damage))
+        .collect();
     for (bi, b) in sim.world.resource::<Bodies>().0.iter().enumerate() {
         let idx: Vec<usize> = (0..st.id.len())
             .filter(|&i| st.body[i] as usize == bi)
@@ -606,10 +615,32 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
             entry["plastic_mean_triaxiality"] = json!(eta_sum / sum);
             entry["plastic_tensile_fraction"] = json!(tensile / sum);
         }
+        if let Some(h) = hist.get(bi) {
+            let total: f64 = h.iter().sum();
+            if total > 0.0 {
+                entry["plastic_triaxiality_histogram"] = json!({
+                    "edges": crate::systems::damage::TRIAXIALITY_BIN_EDGES,
+                    "fraction": h.iter().map(|x| x / total).collect::<Vec<_>>(),
+                });
+            }
+        }
+        // Particles whose D reached their law's D_c: the invalid ones of a coupled run, the
+        // would-be failures of an uncoupled one.
+        if idx
+            .iter()
+            .any(|&i| critical[st.material[i] as usize].is_some())
+        {
+            entry["at_critical_damage"] = json!(
+                idx.iter()
+                    .filter(|&&i| critical[st.material[i] as usize]
+                        .is_some_and(|dc| st.damage[i] >= dc))
+                    .count()
+            );
+        }
         bodies.insert(b.name.clone(), entry);
     }
     let probes = probe_report(sim, &st);
-    let first_invalid = damage_log.and_then(|l| l.first_invalid()).map(|e| {
+    let event_json = |e: &crate::systems::damage::InvalidationEvent| {
         let die = sim.world.get_resource::<setup::Die>();
         json!({
             "body": sim.world.resource::<Bodies>().0[e.body as usize].name,
@@ -622,7 +653,11 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
             "eps_p": e.eps_p,
             "eps_f": e.eps_f,
         })
-    });
+    };
+    let first_invalid = damage_log.and_then(|l| l.first_invalid()).map(event_json);
+    let first_critical = damage_log
+        .and_then(|l| l.first_critical.as_ref())
+        .map(event_json);
     let was_interrupted = opts
         .interrupt
         .as_ref()
@@ -652,6 +687,8 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         "bodies": bodies,
         "schedule": sim.plan.systems.iter().map(|s| s.name).collect::<Vec<_>>(),
         "first_invalid": first_invalid,
+        "damage_coupling": sc.numerics.damage_coupling,
+        "first_critical": first_critical,
         "isolated_invalid": damage_log.map(|l| l.isolated),
         "time_scale": sim.world.resource::<SimConfig>().time_scale,
         "max_ke_ie_ratio": max_ke_ie,

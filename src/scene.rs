@@ -222,6 +222,21 @@ fn one_u32() -> u32 {
     1
 }
 
+/// How a damage law acts on the material (`numerics.damage_coupling`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DamageCoupling {
+    /// The paper's model (§2.2): D softens the yield stress (9) and a particle whose D reaches
+    /// D_c becomes invalid and is pushed away by the repulsion (19).
+    #[default]
+    Coupled,
+    /// Damage as an indicator, as finite-element codes usually run a ductile-fracture
+    /// criterion (e.g. DEFORM's): D of (12), (13) accumulates along the flow with the same η,
+    /// rate and temperature, but does not soften the yield stress and no particle becomes
+    /// invalid, so D may pass D_c; the flow is that of the scene without a damage law, and
+    /// the schedule has no repulsion system.
+    Uncoupled,
+}
+
 /// Numerical parameters.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -272,6 +287,10 @@ pub struct Numerics {
     /// δ-SPH density diffusion δ (Molteni & Colagrossi 2009; 0 switches it off, 0.1 is usual).
     #[serde(default)]
     pub density_diffusion: f64,
+    /// How a damage law acts: [`DamageCoupling::Coupled`] (the paper's model, default) or
+    /// [`DamageCoupling::Uncoupled`] (damage as an indicator only).
+    #[serde(default)]
+    pub damage_coupling: DamageCoupling,
     /// Stop when dt falls below this fraction of the first step's dt.
     #[serde(default = "d_dt_floor")]
     pub dt_collapse_fraction: f64,

@@ -160,12 +160,21 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         })
         .map(|(name, _)| name.as_str())
         .collect();
+    let coupled = sc.numerics.damage_coupling == crate::scene::DamageCoupling::Coupled;
     if !damaged.is_empty() {
         v.push(PlannedSystem {
             name: "damage",
             set: SphSet::Damage,
-            reason: Some(format!("damage law in materials {damaged:?}")),
+            reason: Some(if coupled {
+                format!("damage law in materials {damaged:?}")
+            } else {
+                format!(
+                    "damage law in materials {damaged:?}, uncoupled (numerics.damage_coupling): an indicator, no softening, no invalid particles"
+                )
+            }),
         });
+    }
+    if !damaged.is_empty() && coupled {
         v.push(PlannedSystem {
             name: "repulsion",
             set: SphSet::Repulsion,

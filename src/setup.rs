@@ -281,6 +281,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         dt_collapse_fraction: nm.dt_collapse_fraction,
         gradient_correction: nm.gradient_correction,
         density_diffusion: nm.density_diffusion,
+        damage_coupled: nm.damage_coupling == crate::scene::DamageCoupling::Coupled,
         debris_damping: nm.debris_damping,
     });
     world.insert_resource(SimClock::default());

@@ -122,6 +122,7 @@ pub fn constitutive(
     let st = st.bypass_change_detection();
     let inv_s = 1.0 / cfg.time_scale;
     let art_eps = cfg.art_eps;
+    let coupled = cfg.damage_coupled;
     let dt = clock.dt_prev;
     // Per material: the smallest yield stress an intact particle can have, A·(1 − T*ᵐ) (the
     // hardening and rate factors are ≥ A and ≥ 1); a trial stress at or below (1 − D) times
@@ -150,11 +151,13 @@ pub fn constitutive(
         s.eps_rate = equivalent_rate(&sr[i].d) * inv_s;
         s.dep = 0.0;
         s.seq = von_mises(&s.tau);
-        let intact = 1.0 - dmg[i].d.clamp(0.0, 1.0);
+        // Uncoupled damage (`numerics.damage_coupling`) is an indicator: it does not soften.
+        let d = if coupled { dmg[i].d } else { 0.0 };
+        let intact = 1.0 - d.clamp(0.0, 1.0);
         if let Plasticity::JohnsonCook(jc) = &spec.plasticity
             && s.seq > intact * floor[m.id as usize]
         {
-            let y = jc.yield_stress(s.eps_p, s.eps_rate, dmg[i].d, spec.temperature);
+            let y = jc.yield_stress(s.eps_p, s.eps_rate, d, spec.temperature);
             s.dep = radial_return(&mut s.tau, y, m.shear);
             s.eps_p += s.dep;
             if s.dep > 0.0 {

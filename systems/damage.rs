@@ -11,7 +11,10 @@
 //!   above the onset strain ε_d. The law is integrated in the plastic increment, not in dt,
 //!   so at constant η, D = D_c(ε_p − ε_d)/(ε_f − ε_d) holds exactly and D reaches D_c when
 //!   ε_p = ε_f, whatever the step size;
-//! - once D ≥ D_c the particle becomes **invalid** (D clamped to D_c): it leaves every SPH sum
+//! - with `numerics.damage_coupling` = `Uncoupled` D is an indicator only: it accumulates
+//!   past D_c (unclamped), never softens the yield stress and never invalidates a particle;
+//!   the first particle to reach D_c is kept as [`DamageLog::first_critical`];
+//! - otherwise (the paper's coupled model), once D ≥ D_c the particle becomes **invalid** (D clamped to D_c): it leaves every SPH sum
 //!   (the neighbour list is marked dirty, so it is rebuilt without it at the next step), keeps
 //!   moving ballistically with its wall contact, and pushes valid material by the repulsion
 //!   (19) of [`crate::systems::repulsion`], whose contact distance for it is
@@ -114,8 +117,42 @@ pub struct DamageLog {
     /// (hydrostatic tension). `summary.json` reports the Δε_p-weighted mean η and the tensile
     /// fraction per body: they say how much the confinement (a can, the die) protected it.
     pub plastic_by_body: Vec<[f64; 3]>,
+    /// Per body: the plastic strain that accumulated damage, Σ Δε_p, binned by the η it was
+    /// taken at, bins bounded by [`TRIAXIALITY_BIN_EDGES`] (first bin below the first edge,
+    /// last bin above the last).
+    pub plastic_eta_hist_by_body: Vec<[f64; TRIAXIALITY_BINS]>,
     /// Particles made invalid as isolated ([`InvalidationCause::Isolated`]).
     pub isolated: u64,
+    /// With uncoupled damage: the first particle whose D reached D_c (what would have been
+    /// the first failure of a criterion run on this flow). `None` in coupled runs, whose
+    /// first failure is [`DamageLog::first_invalid`].
+    pub first_critical: Option<InvalidationEvent>,
+}
+
+/// Bin edges of the triaxiality histogram of plastic strain ([`DamageLog`]): the uniaxial
+/// tension and compression values ±1/3, pure shear 0, and the range −1.5…−0.2 that confined
+/// metal forming meets (the shear plane of frictionless ECAP sits near −1/√3 ≈ −0.58).
+pub const TRIAXIALITY_BIN_EDGES: [f64; 11] = [
+    -1.5,
+    -1.0,
+    -0.8,
+    -0.7,
+    -0.6,
+    -0.5,
+    -0.4,
+    -1.0 / 3.0,
+    -0.2,
+    0.0,
+    1.0 / 3.0,
+];
+
+/// Number of bins of the triaxiality histogram (one more than the edges).
+pub const TRIAXIALITY_BINS: usize = TRIAXIALITY_BIN_EDGES.len() + 1;
+
+/// Histogram bin of η: the number of edges at or below it.
+#[inline(always)]
+fn eta_bin(eta: f64) -> usize {
+    TRIAXIALITY_BIN_EDGES.iter().filter(|&&e| eta >= e).count()
 }
 
 impl DamageLog {
@@ -173,6 +210,8 @@ struct Pass {
     eta: Option<(f64, f64)>,
     /// Σ Δε_p, Σ η Δε_p, Σ_{η>0} Δε_p per body.
     by_body: Vec<[f64; 3]>,
+    /// Σ Δε_p per triaxiality bin per body.
+    hist: Vec<[f64; TRIAXIALITY_BINS]>,
 }
 
 impl Pass {
@@ -191,7 +230,20 @@ impl Pass {
                 a[k] += b[k];
             }
         }
+        add_hist(&mut self.hist, &o.hist);
         self
+    }
+}
+
+/// Adds the per-body histograms `b` into `a`, growing `a` to as many bodies.
+fn add_hist(a: &mut Vec<[f64; TRIAXIALITY_BINS]>, b: &[[f64; TRIAXIALITY_BINS]]) {
+    if a.len() < b.len() {
+        a.resize(b.len(), [0.0; TRIAXIALITY_BINS]);
+    }
+    for (x, y) in a.iter_mut().zip(b) {
+        for k in 0..TRIAXIALITY_BINS {
+            x[k] += y[k];
+        }
     }
 }
 
@@ -227,6 +279,7 @@ pub fn damage(
         return;
     };
     let dmg = dmg.bypass_change_detection();
+    let coupled = cfg.damage_coupled;
     let pass = dmg
         .par_iter_mut()
         .with_min_len(1024)
@@ -266,8 +319,17 @@ pub fn damage(
             if eta > 0.0 {
                 sums[2] += s.dep;
             }
+            if acc.hist.len() <= b {
+                acc.hist.resize(b + 1, [0.0; TRIAXIALITY_BINS]);
+            }
+            acc.hist[b][eta_bin(eta)] += s.dep;
+            let before = d.d;
             d.d += dd;
-            if d.d >= law.critical_damage {
+            if !coupled {
+                if before < law.critical_damage && d.d >= law.critical_damage {
+                    acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
+                }
+            } else if d.d >= law.critical_damage {
                 d.d = law.critical_damage;
                 d.valid = false;
                 acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
@@ -285,6 +347,7 @@ pub fn damage(
             a[k] += b[k];
         }
     }
+    add_hist(&mut log.plastic_eta_hist_by_body, &pass.hist);
     if let Some((a, b)) = pass.eta {
         log.eta_seen = Some(
             log.eta_seen
@@ -292,6 +355,27 @@ pub fn damage(
         );
     }
     let mut failed = pass.failed;
+    if !coupled {
+        // Indicator only: keep the first particle to reach D_c (lowest id within the step),
+        // invalidate nothing, and leave isolated fragments alone as a scene without damage
+        // does (there is no repulsion system to push them).
+        if log.first_critical.is_none()
+            && let Some(&(i, eta, eps_f, cause)) = failed.iter().min_by_key(|f| part[f.0].id)
+        {
+            log.first_critical = Some(InvalidationEvent {
+                particle: part[i].id,
+                body: part[i].body,
+                step: clock.step,
+                time: clock.t,
+                x: kin[i].x,
+                eta,
+                eps_p: st[i].eps_p,
+                eps_f,
+                cause,
+            });
+        }
+        return;
+    }
     // Isolated fragments, checked when the lists were rebuilt (after every failure, since
     // a failure marks them dirty, and whenever particles moved by half the skin).
     if scratch.last_rebuild != Some(nl.rebuilds) && nl.start.len() == dmg.len() + 1 {

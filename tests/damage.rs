@@ -167,6 +167,162 @@ fn single_point_damage_reaches_critical_exactly_at_fracture_strain() {
     assert_eq!(log.outside_range, 0);
 }
 
+/// `numerics.damage_coupling: Uncoupled`: the same law as an indicator. At constant η, D stays
+/// linear in ε_p past D_c (it reaches 2 D_c at 2 ε_f), no particle becomes invalid, the lists
+/// are never marked dirty, the first particle to reach D_c is kept as `first_critical` at the
+/// increment where ε_p passes ε_f, and the plastic strain is binned by the η it was taken at.
+#[test]
+fn uncoupled_damage_is_an_unclamped_indicator() {
+    use ecap_ecs::systems::damage::{TRIAXIALITY_BIN_EDGES, TRIAXIALITY_BINS};
+    let spec = lookup("pure_mg_calibrated").unwrap();
+    let mut world = World::new();
+    world.insert_resource(MaterialTable {
+        entries: vec![("mg".to_string(), spec.clone())],
+    });
+    world.insert_resource(SimClock::default());
+    world.insert_resource(NeighborList::default());
+    world.init_resource::<DamageLog>();
+    insert_config_coupled(&mut world, 2.5e-4, false);
+    let seq = 150e6;
+    // η = −0.577 (the frictionless ECAP shear plane), 0 (pure shear), 1/3 (tension).
+    let etas = [-1.0 / 3.0_f64.sqrt(), 0.0, 1.0 / 3.0];
+    let ef: Vec<f64> = etas.iter().map(|&e| eps_f_by_hand(&spec, e, 1.0)).collect();
+    for (k, &eta) in etas.iter().enumerate() {
+        let mut b = bundle(k as u32, 0, &spec, DVec2::new(k as f64, 0.0), DVec2::ZERO);
+        b.density.p = -eta * seq;
+        b.stress.seq = seq;
+        b.stress.eps_rate = 1.0;
+        world.spawn(b);
+    }
+    let mut sched = Schedule::default();
+    sched.add_systems(damage);
+    let dep = 1e-4;
+    let steps = (2.0 * ef[0] / dep).ceil() as u64 + 1;
+    let mut q = world.query::<(&Particle, &mut Stress, &Damage)>();
+    let kmin = (0..3).min_by(|&a, &b| ef[a].total_cmp(&ef[b])).unwrap();
+    let mut crossed = None;
+    for step in 0..steps {
+        {
+            let mut clock = world.resource_mut::<SimClock>();
+            clock.step = step;
+            clock.t = step as f64 * 1e-7;
+        }
+        for (_, mut st, _) in q.iter_mut(&mut world) {
+            st.dep = dep;
+            st.eps_p += dep;
+        }
+        sched.run(&mut world);
+        assert!(!world.resource::<NeighborList>().dirty, "step {step}");
+        for (p, st, d) in q.iter(&world) {
+            let k = p.id as usize;
+            assert!(d.valid, "uncoupled damage invalidated particle {k}");
+            let l = spec.damage.as_ref().unwrap();
+            let lin = l.critical_damage * (st.eps_p - l.onset_strain) / (ef[k] - l.onset_strain);
+            assert!(
+                (d.d - lin).abs() < 1e-9 * lin.max(1.0),
+                "case {k}: D {} vs {lin}",
+                d.d
+            );
+            if k == kmin && crossed.is_none() && d.d >= l.critical_damage {
+                crossed = Some((step, st.eps_p));
+            }
+        }
+    }
+    let (ds, eps): (Vec<f64>, Vec<f64>) = q.iter(&world).map(|(_, st, d)| (d.d, st.eps_p)).unzip();
+    // Past D_c: the slowest case (η = −0.577) ends at ≥ 2 D_c, the others far beyond.
+    assert!(ds.iter().all(|&d| d >= 2.0 - 1e-6), "{ds:?}");
+    let log = world.resource::<DamageLog>();
+    assert!(log.events.is_empty() && log.first_invalid().is_none());
+    let fc = log.first_critical.expect("first_critical");
+    let (step, eps_at) = crossed.unwrap();
+    assert_eq!((fc.particle, fc.step), (kmin as u32, step));
+    assert!(eps_at >= ef[kmin] - 1e-9 && eps_at < ef[kmin] + dep + 1e-9);
+    assert!((fc.eta - etas[kmin]).abs() < 1e-12 && (fc.eps_f - ef[kmin]).abs() < 1e-12);
+    // Histogram: each case's whole plastic strain in the bin of its η.
+    let h = &log.plastic_eta_hist_by_body[0];
+    assert_eq!(h.len(), TRIAXIALITY_BINS);
+    for &eta in &etas {
+        let bin = TRIAXIALITY_BIN_EDGES.iter().filter(|&&e| eta >= e).count();
+        assert!(
+            (h[bin] - eps[0]).abs() < 1e-9,
+            "bin {bin}: {} vs {}",
+            h[bin],
+            eps[0]
+        );
+    }
+    assert!((h.iter().sum::<f64>() - 3.0 * eps[0]).abs() < 1e-9);
+}
+
+/// Uncoupled damage does not soften: the return mapping of a particle carrying D = 0.5 brings
+/// σ_eq to the intact Johnson-Cook yield stress; coupled, to the softened one of (9).
+#[test]
+fn uncoupled_damage_does_not_soften_the_yield_stress() {
+    use ecap_ecs::systems::constitutive::constitutive;
+    let spec = lookup("pure_mg_calibrated").unwrap();
+    let jc = spec.johnson_cook().unwrap().clone();
+    for coupled in [true, false] {
+        let mut world = World::new();
+        world.insert_resource(MaterialTable {
+            entries: vec![("mg".to_string(), spec.clone())],
+        });
+        world.insert_resource(SimClock::default());
+        insert_config_coupled(&mut world, 2.5e-4, coupled);
+        let mut b = bundle(0, 0, &spec, DVec2::ZERO, DVec2::ZERO);
+        // A deviatoric trial stress far above yield: pure shear τ_xy = 400 MPa.
+        b.stress.tau = [0.0, 0.0, 0.0, 400e6];
+        b.stress.eps_p = 0.2;
+        b.damage.d = 0.5;
+        world.spawn(b);
+        let mut sched = Schedule::default();
+        sched.add_systems(constitutive);
+        sched.run(&mut world);
+        let mut q = world.query::<&Stress>();
+        let st = q.single(&world).unwrap();
+        let d = if coupled { 0.5 } else { 0.0 };
+        // The return maps onto the yield stress at the ε_p the step started from.
+        let y = jc.yield_stress(0.2, st.eps_rate, d, spec.temperature);
+        assert!(st.dep > 0.0);
+        assert!(
+            (st.seq - y).abs() < 1e-6 * y,
+            "coupled {coupled}: σ_eq {} vs Y {y}",
+            st.seq
+        );
+    }
+}
+
+/// An uncoupled damage law plans the damage system (with the reason saying so) but no
+/// repulsion, since no particle can become invalid.
+#[test]
+fn uncoupled_damage_plans_damage_without_repulsion() {
+    let text = NO_DAMAGE
+        .replace(
+            r#""steel": Custom"#,
+            r#""mg": Library("pure_mg_calibrated"), "steel": Custom"#,
+        )
+        .replace(r#"material: "steel""#, r#"material: "mg""#);
+    let ls = scene::load_str(
+        &text,
+        "mini.ron",
+        &[(
+            "numerics.damage_coupling".to_string(),
+            "Uncoupled".to_string(),
+        )],
+    )
+    .unwrap();
+    let p = plan(&ls);
+    assert!(p.has("damage") && !p.has("repulsion"), "{}", p.describe());
+    let s = p.systems.iter().find(|s| s.name == "damage").unwrap();
+    assert!(
+        s.reason.as_deref().unwrap().contains("uncoupled"),
+        "{:?}",
+        s.reason
+    );
+    let mut sim = Simulation::new(ls);
+    for _ in 0..5 {
+        sim.step().unwrap();
+    }
+}
+
 const NO_DAMAGE: &str = r#"
 Scene(
     name: "mini",
@@ -236,6 +392,10 @@ fn repulsion_schedule() -> Schedule {
 }
 
 fn insert_config(world: &mut World, dx: f64) {
+    insert_config_coupled(world, dx, true);
+}
+
+fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
     let h = 1.5 * dx;
     let kernel = CubicSpline::new(h);
     world.insert_resource(SimConfig {
@@ -254,6 +414,7 @@ fn insert_config(world: &mut World, dx: f64) {
         gradient_correction: false,
         debris_damping: 0.0,
         density_diffusion: 0.0,
+        damage_coupled,
         dt_collapse_fraction: 1e-3,
     });
 }

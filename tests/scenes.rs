@@ -32,3 +32,27 @@ fn every_scene_loads_and_steps() {
         assert!(sim.clock().t > 0.0);
     }
 }
+
+/// A shipped scene's name resolves to the shipped scene from any directory, also from one that
+/// holds a directory of that name (the output of an earlier `--out fe_can`): only an existing
+/// file is read as a scene.
+#[test]
+fn shipped_name_resolves_past_a_directory_of_that_name() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("fe_can")).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ecap-ecs"))
+        .args(["schedule", "fe_can"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("body_contact") && text.contains("damage"),
+        "{text}"
+    );
+}
