@@ -324,12 +324,21 @@ pub fn damage(
             }
             acc.hist[b][eta_bin(eta)] += s.dep;
             let before = d.d;
-            d.d += dd;
             if !coupled {
+                // Where the written law gives ε_f ≤ ε_d (ΔD = +∞) the criterion is met at
+                // once: D reads D_c, not +∞ (which summary.json could not even write).
+                d.d = if dd.is_finite() {
+                    d.d + dd
+                } else {
+                    d.d.max(law.critical_damage)
+                };
                 if before < law.critical_damage && d.d >= law.critical_damage {
                     acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
                 }
-            } else if d.d >= law.critical_damage {
+            } else if {
+                d.d += dd;
+                d.d >= law.critical_damage
+            } {
                 d.d = law.critical_damage;
                 d.valid = false;
                 acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));

@@ -253,6 +253,45 @@ fn uncoupled_damage_is_an_unclamped_indicator() {
     assert!((h.iter().sum::<f64>() - 3.0 * eps[0]).abs() < 1e-9);
 }
 
+/// Uncoupled, where the written law gives ε_f ≤ ε_d (the paper's iron row far outside its
+/// range, η = 4) the criterion is met at once: D reads D_c, finite, and stays there.
+#[test]
+fn uncoupled_damage_with_non_positive_fracture_strain_reads_critical() {
+    let spec = lookup("pure_iron_paper").unwrap();
+    assert!(eps_f_by_hand(&spec, 4.0, 1.0) < 0.0);
+    let mut world = World::new();
+    world.insert_resource(MaterialTable {
+        entries: vec![("fe".to_string(), spec.clone())],
+    });
+    world.insert_resource(SimClock::default());
+    world.insert_resource(NeighborList::default());
+    world.init_resource::<DamageLog>();
+    insert_config_coupled(&mut world, 2.5e-4, false);
+    let mut b = bundle(0, 0, &spec, DVec2::ZERO, DVec2::ZERO);
+    b.density.p = -4.0 * 300e6;
+    b.stress.seq = 300e6;
+    b.stress.eps_rate = 1.0;
+    world.spawn(b);
+    let mut sched = Schedule::default();
+    sched.add_systems(damage);
+    let mut q = world.query::<(&mut Stress, &Damage)>();
+    for step in 0..3 {
+        for (mut st, _) in q.iter_mut(&mut world) {
+            st.dep = 1e-4;
+            st.eps_p += 1e-4;
+        }
+        sched.run(&mut world);
+        let (_, d) = q.single(&world).unwrap();
+        assert!(d.valid, "step {step}");
+        assert_eq!(
+            d.d,
+            spec.damage.as_ref().unwrap().critical_damage,
+            "step {step}"
+        );
+    }
+    assert!(world.resource::<DamageLog>().first_critical.is_some());
+}
+
 /// Uncoupled damage does not soften: the return mapping of a particle carrying D = 0.5 brings
 /// σ_eq to the intact Johnson-Cook yield stress; coupled, to the softened one of (9).
 #[test]
