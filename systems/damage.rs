@@ -335,13 +335,13 @@ pub fn damage(
                 if before < law.critical_damage && d.d >= law.critical_damage {
                     acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
                 }
-            } else if {
+            } else {
                 d.d += dd;
-                d.d >= law.critical_damage
-            } {
-                d.d = law.critical_damage;
-                d.valid = false;
-                acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
+                if d.d >= law.critical_damage {
+                    d.d = law.critical_damage;
+                    d.valid = false;
+                    acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
+                }
             }
             acc
         })
