@@ -364,24 +364,24 @@ pub fn damage(
         );
     }
     let mut failed = pass.failed;
+    let event =
+        |&(i, eta, eps_f, cause): &(usize, f64, f64, InvalidationCause)| InvalidationEvent {
+            particle: part[i].id,
+            body: part[i].body,
+            step: clock.step,
+            time: clock.t,
+            x: kin[i].x,
+            eta,
+            eps_p: st[i].eps_p,
+            eps_f,
+            cause,
+        };
     if !coupled {
         // Indicator only: keep the first particle to reach D_c (lowest id within the step),
         // invalidate nothing, and leave isolated fragments alone as a scene without damage
         // does (there is no repulsion system to push them).
-        if log.first_critical.is_none()
-            && let Some(&(i, eta, eps_f, cause)) = failed.iter().min_by_key(|f| part[f.0].id)
-        {
-            log.first_critical = Some(InvalidationEvent {
-                particle: part[i].id,
-                body: part[i].body,
-                step: clock.step,
-                time: clock.t,
-                x: kin[i].x,
-                eta,
-                eps_p: st[i].eps_p,
-                eps_f,
-                cause,
-            });
+        if log.first_critical.is_none() {
+            log.first_critical = failed.iter().min_by_key(|f| part[f.0].id).map(event);
         }
         return;
     }
@@ -426,21 +426,7 @@ pub fn damage(
         dmg[i].debris_r0 = nearest.min(dx);
     }
     let start = log.events.len();
-    log.events.extend(
-        failed
-            .iter()
-            .map(|&(i, eta, eps_f, cause)| InvalidationEvent {
-                particle: part[i].id,
-                body: part[i].body,
-                step: clock.step,
-                time: clock.t,
-                x: kin[i].x,
-                eta,
-                eps_p: st[i].eps_p,
-                eps_f,
-                cause,
-            }),
-    );
+    log.events.extend(failed.iter().map(event));
     log.events[start..].sort_by_key(|e| e.particle);
     // The SPH lists must drop the new invalid particles before the next sums (salva #28).
     nl.dirty = true;

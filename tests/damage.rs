@@ -33,6 +33,18 @@ fn eps_f_by_hand(spec: &MaterialSpec, eta: f64, rate_ratio: f64) -> f64 {
     l.min_fracture_strain.map_or(e, |f| e.max(f))
 }
 
+/// A world for the damage system alone: the materials, a clock, an empty neighbour list, a
+/// damage log and the config at dx = 0.25 mm.
+fn damage_world(entries: Vec<(String, MaterialSpec)>, damage_coupled: bool) -> World {
+    let mut world = World::new();
+    world.insert_resource(MaterialTable { entries });
+    world.insert_resource(SimClock::default());
+    world.insert_resource(NeighborList::default());
+    world.init_resource::<DamageLog>();
+    insert_config_coupled(&mut world, 2.5e-4, damage_coupled);
+    world
+}
+
 /// physics.md §9 "single-point damage": at constant η and a constant plastic increment per
 /// step, D = D_c(ε_p − ε_d)/(ε_f − ε_d) and the particle becomes invalid when ε_p reaches
 /// ε_f(η), to one increment; the event is logged and the neighbour list is marked dirty.
@@ -40,18 +52,11 @@ fn eps_f_by_hand(spec: &MaterialSpec, eta: f64, rate_ratio: f64) -> f64 {
 fn single_point_damage_reaches_critical_exactly_at_fracture_strain() {
     let names = ["pure_mg_calibrated", "armco_iron_jc1985", "al2024_paper"];
     let specs: Vec<MaterialSpec> = names.iter().map(|n| lookup(n).unwrap()).collect();
-    let mut world = World::new();
-    world.insert_resource(MaterialTable {
-        entries: names
-            .iter()
-            .zip(&specs)
-            .map(|(n, s)| (n.to_string(), s.clone()))
-            .collect(),
-    });
-    world.insert_resource(SimClock::default());
-    world.insert_resource(NeighborList::default());
-    world.init_resource::<DamageLog>();
-    insert_config(&mut world, 2.5e-4);
+    let entries = names.iter().zip(&specs);
+    let mut world = damage_world(
+        entries.map(|(n, s)| (n.to_string(), s.clone())).collect(),
+        true,
+    );
 
     // (material, η, σ_eq, rate ratio): tension, shear, compression, and a rate term.
     let seq = 150e6;
@@ -175,14 +180,7 @@ fn single_point_damage_reaches_critical_exactly_at_fracture_strain() {
 fn uncoupled_damage_is_an_unclamped_indicator() {
     use ecap_ecs::systems::damage::{TRIAXIALITY_BIN_EDGES, TRIAXIALITY_BINS};
     let spec = lookup("pure_mg_calibrated").unwrap();
-    let mut world = World::new();
-    world.insert_resource(MaterialTable {
-        entries: vec![("mg".to_string(), spec.clone())],
-    });
-    world.insert_resource(SimClock::default());
-    world.insert_resource(NeighborList::default());
-    world.init_resource::<DamageLog>();
-    insert_config_coupled(&mut world, 2.5e-4, false);
+    let mut world = damage_world(vec![("mg".to_string(), spec.clone())], false);
     let seq = 150e6;
     // η = −0.577 (the frictionless ECAP shear plane), 0 (pure shear), 1/3 (tension).
     let etas = [-1.0 / 3.0_f64.sqrt(), 0.0, 1.0 / 3.0];
@@ -259,14 +257,7 @@ fn uncoupled_damage_is_an_unclamped_indicator() {
 fn uncoupled_damage_with_non_positive_fracture_strain_reads_critical() {
     let spec = lookup("pure_iron_paper").unwrap();
     assert!(eps_f_by_hand(&spec, 4.0, 1.0) < 0.0);
-    let mut world = World::new();
-    world.insert_resource(MaterialTable {
-        entries: vec![("fe".to_string(), spec.clone())],
-    });
-    world.insert_resource(SimClock::default());
-    world.insert_resource(NeighborList::default());
-    world.init_resource::<DamageLog>();
-    insert_config_coupled(&mut world, 2.5e-4, false);
+    let mut world = damage_world(vec![("fe".to_string(), spec.clone())], false);
     let mut b = bundle(0, 0, &spec, DVec2::ZERO, DVec2::ZERO);
     b.density.p = -4.0 * 300e6;
     b.stress.seq = 300e6;
