@@ -112,6 +112,17 @@ pub struct Motion {
 #[derive(Resource, Clone, Debug, Default)]
 pub struct Boundaries(pub Vec<BoundaryInfo>);
 
+/// A listed pair inside the kernel support, with its kernel values.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ActivePair {
+    /// Wᵢⱼ.
+    pub w: f64,
+    /// (dW/dr)/r, so that ∇ᵢWᵢⱼ = xᵢⱼ f.
+    pub f: f64,
+    /// The neighbour (table row).
+    pub j: u32,
+}
+
 /// Verlet neighbour lists with a skin.
 ///
 /// Same-body SPH pairs are stored once (a half list in compressed rows): row `i` of the
@@ -119,8 +130,9 @@ pub struct Boundaries(pub Vec<BoundaryInfo>);
 /// `pairs[start[i] .. start[i + 1]]`, both valid and within the list radius; `reach[i]` is
 /// the largest row `i` or any of its listed `j` (the span a symmetric pair pass writes, see
 /// [`crate::systems::neighbors::pair_pass`]). The density pass evaluates the kernel of every
-/// listed pair and stores (W, (dW/dr)/r) in `wf` for the momentum pass of the same step
-/// (`wf_fresh`; the neighbour system clears it every step). `cidx`/`ccount` list valid particles of *other* bodies
+/// listed pair and keeps the pairs inside the support, with (W, (dW/dr)/r), in `active` for
+/// the momentum pass of the same step (`active_fresh`; the neighbour system clears it every
+/// step). `cidx`/`ccount` list valid particles of *other* bodies
 /// (contact candidates) with `cstride`; `bidx`/`bcount` list nearby boundary particles
 /// (indices into [`BoundarySnapshot`]) with `bstride`, for every particle, valid or not.
 #[derive(Resource, Clone, Debug, Default)]
@@ -131,10 +143,14 @@ pub struct NeighborList {
     pub pairs: Vec<u32>,
     /// max(i, listed j) per particle.
     pub reach: Vec<u32>,
-    /// (Wᵢⱼ, (dW/dr)/r) per listed pair at the current positions, zero beyond the support.
-    pub wf: Vec<[f64; 2]>,
-    /// `wf` holds this step's values.
-    pub wf_fresh: bool,
+    /// The listed pairs inside the kernel support at the current positions, with their
+    /// kernel values: row `i` holds `active_count[i]` entries from `start[i]` on (the rest of
+    /// the row's slots are stale).
+    pub active: Vec<ActivePair>,
+    /// Entries of each row of `active`.
+    pub active_count: Vec<u32>,
+    /// `active` holds this step's pairs.
+    pub active_fresh: bool,
     /// Kernel-gradient correction M⁻ᵀ per particle (row-major 2×2) of this step, written by
     /// the strain-rate system with `numerics.gradient_correction` and used by the momentum
     /// equation (identity where M is singular; empty without the correction).

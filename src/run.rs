@@ -464,6 +464,35 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     if let Some(o) = &opts.out {
         write_boundaries(sim, &o.join("boundaries.parquet"))?;
     }
+    // With --profile: the cost over the run, one row per series row (see the README).
+    let mut timeline = match (&opts.out, sim.world.get_resource::<schedule::SystemTimes>()) {
+        (Some(o), Some(times)) => {
+            let mut c: Vec<(String, String)> = [
+                ("step", "1"),
+                ("time", "s"),
+                ("wall", "s"),
+                ("list_builds", "1"),
+                ("pairs", "1"),
+                ("valid", "1"),
+            ]
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect();
+            c.extend(
+                times
+                    .names
+                    .iter()
+                    .map(|n| (format!("{n}_s"), "s".to_string())),
+            );
+            let refs: Vec<(&str, &str)> = c.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+            Some(SeriesWriter::create(
+                &o.join("profile.parquet"),
+                &refs,
+                vec![("scene".into(), sc.name.clone())],
+            )?)
+        }
+        _ => None,
+    };
     let mut sampler = measure::Sampler::new(&sc, &cols);
     let n = sim.particle_count();
     let bar = if opts.progress {
@@ -539,6 +568,20 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
                 if let Some(s) = series.as_mut() {
                     s.push_row(&row)?;
                 }
+                if let Some(tl) = timeline.as_mut() {
+                    let nl = sim.world.resource::<NeighborList>();
+                    let times = sim.world.resource::<schedule::SystemTimes>();
+                    let mut r = vec![
+                        sim.clock().step as f64,
+                        t,
+                        start.elapsed().as_secs_f64(),
+                        nl.rebuilds as f64,
+                        nl.pairs.len() as f64,
+                        st.valid.iter().filter(|v| **v).count() as f64,
+                    ];
+                    r.extend(&times.seconds);
+                    tl.push_row(&r)?;
+                }
                 match sc.output.series_interval {
                     Some(iv) => {
                         while next_sample <= t {
@@ -559,6 +602,9 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
                 if let Some(s) = series.as_mut() {
                     s.flush()?;
                 }
+                if let Some(s) = timeline.as_mut() {
+                    s.flush()?;
+                }
             }
         }
         if finished {
@@ -577,6 +623,9 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
     if let Some(s) = series {
+        s.finish()?;
+    }
+    if let Some(s) = timeline {
         s.finish()?;
     }
 

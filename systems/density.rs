@@ -30,7 +30,7 @@
 use crate::components::{Damage, Density, Kinematics, Material, Particle, StrainRate};
 use crate::particle_table;
 use crate::resources::{NeighborList, SimClock, SimConfig};
-use crate::systems::neighbors::{PairRec, PairScratch, pack, pair_finish, pair_pass_store};
+use crate::systems::neighbors::{PairRec, PairScratch, pack, pair_finish, pair_pass_compact};
 use bevy_ecs::prelude::*;
 
 /// Pressure from the EOS and the density rate (and, without the gradient correction, the
@@ -62,16 +62,12 @@ pub fn density(
     let h = k.h;
     pack(kin, part, den, &mut rec);
     let nl = &mut *nl;
-    let mut wf = std::mem::take(&mut nl.wf);
-    wf.resize(nl.pairs.len(), [0.0; 2]);
     match (delta > 0.0, fuse) {
-        (true, true) => sums::<true, true>(nl, &rec, k, &mut scr, &mut wf),
-        (true, false) => sums::<true, false>(nl, &rec, k, &mut scr, &mut wf),
-        (false, true) => sums::<false, true>(nl, &rec, k, &mut scr, &mut wf),
-        (false, false) => sums::<false, false>(nl, &rec, k, &mut scr, &mut wf),
+        (true, true) => sums::<true, true>(nl, &rec, k, &mut scr),
+        (true, false) => sums::<true, false>(nl, &rec, k, &mut scr),
+        (false, true) => sums::<false, true>(nl, &rec, k, &mut scr),
+        (false, false) => sums::<false, false>(nl, &rec, k, &mut scr),
     }
-    nl.wf = wf;
-    nl.wf_fresh = true;
     // [continuity sum, diffusion sum, −Σ Vⱼ vᵢⱼ ⊗ ∇ᵢWᵢⱼ] per particle; the density (read
     // above as ρⁿ⁻¹) is updated only now.
     let mut out: Vec<(&mut Density, &mut StrainRate)> = den.iter_mut().zip(sr.iter_mut()).collect();
@@ -96,34 +92,33 @@ pub fn density(
     });
 }
 
-/// Stores (W, (dW/dr)/r) of every pair in `wf`; continuity sums Σⱼ mⱼ vᵢⱼ·∇ᵢWᵢⱼ, with `DIFF` Σⱼ Vⱼ ψᵢⱼ·∇ᵢWᵢⱼ / (δ h c₀), and with
+/// Keeps the pairs inside the support with (W, (dW/dr)/r) in `nl.active`; continuity sums Σⱼ mⱼ vᵢⱼ·∇ᵢWᵢⱼ, with `DIFF` Σⱼ Vⱼ ψᵢⱼ·∇ᵢWᵢⱼ / (δ h c₀), and with
 /// `GRAD` the velocity gradient −Σⱼ Vⱼ vᵢⱼ ⊗ ∇ᵢWᵢⱼ (row-major, see
 /// [`crate::systems::strain_rate`]).
+///
+/// Every listed pair goes through the same arithmetic (a pair outside the support adds
+/// exact zeros, W = f = 0), so the loop has no branch on the distance.
 fn sums<const DIFF: bool, const GRAD: bool>(
-    nl: &NeighborList,
+    nl: &mut NeighborList,
     rec: &[PairRec],
     k: crate::kernel::CubicSpline,
     scr: &mut PairScratch<[f64; 6]>,
-    wf: &mut [[f64; 2]],
 ) {
     let r2max = k.support2();
     let eps2 = 0.01 * k.h * k.h;
-    pair_pass_store(
+    pair_pass_compact(
         nl,
         rec.len(),
         scr,
-        wf,
         |i| rec[i],
-        |ri, j, wf, ai, aj| {
+        |ri, j, ai, aj| {
             let rj = &rec[j];
             let xij = ri.x - rj.x;
             let r2 = xij.length_squared();
             if r2 >= r2max {
-                *wf = [0.0; 2];
-                return;
+                return (false, 0.0, 0.0);
             }
             let (w, f) = k.w_and_f(r2);
-            *wf = [w, f];
             let g = xij * f;
             let vij = ri.v - rj.v;
             let vg = vij.dot(g);
@@ -143,6 +138,7 @@ fn sums<const DIFF: bool, const GRAD: bool>(
                 ai[1] += rj.vol * t;
                 aj[1] -= ri.vol * t;
             }
+            (true, w, f)
         },
     );
 }

@@ -47,7 +47,7 @@ use crate::components::{
 };
 use crate::particle_table;
 use crate::resources::{NeighborList, SimConfig};
-use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass};
+use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -156,7 +156,7 @@ pub fn momentum(
     // powf costs tens of ns per pair; the usual n = 4 is two squarings.
     // The density pass of this step stored the kernel values; a schedule without it (or a
     // lone momentum system) evaluates them here.
-    let stored = nl.wf_fresh && nl.wf.len() == nl.pairs.len();
+    let stored = nl.active_fresh && nl.active_count.len() == n;
     match (cfg.art_eps > 0.0, cfg.art_n == 4.0, stored) {
         (true, true, true) => sums::<true, true, true>(&nl, pd, k, &c, &mut scr),
         (true, false, true) => sums::<true, false, true>(&nl, pd, k, &c, &mut scr),
@@ -199,7 +199,9 @@ struct PairConst {
     art_n: f64,
 }
 
-/// Per particle [a_x, a_y, Σ energy term] over its pairs.
+/// Per particle [a_x, a_y, Σ energy term] over its pairs: with `STORED`, the pairs inside the
+/// support that the density pass of this step kept, with their kernel values
+/// ([`pair_pass_active`], no distance test); otherwise every listed pair, through the kernel.
 fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
     nl: &NeighborList,
     pd: &[PairData],
@@ -207,68 +209,86 @@ fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
     c: &PairConst,
     scr: &mut PairScratch<[f64; 3]>,
 ) {
-    let h = c.h;
-    pair_pass(
-        nl,
-        pd.len(),
-        scr,
-        |i| &pd[i],
-        |&di, j, p, ai, aj| {
-            let dj = &pd[j];
-            let xij = di.x - dj.x;
-            let (w, f) = if STORED {
-                let [w, f] = nl.wf[p];
-                if f == 0.0 {
-                    return;
-                }
-                (w, f)
-            } else {
-                let r2 = xij.length_squared();
+    if STORED {
+        pair_pass_active(
+            nl,
+            pd.len(),
+            scr,
+            |i| &pd[i],
+            |&di, j, w, f, ai, aj| pair_terms::<ART, POW4>(di, &pd[j], w, f, c, ai, aj),
+        );
+    } else {
+        pair_pass(
+            nl,
+            pd.len(),
+            scr,
+            |i| &pd[i],
+            |&di, j, _, ai, aj| {
+                let dj = &pd[j];
+                let r2 = (di.x - dj.x).length_squared();
                 if r2 >= c.r2max {
                     return;
                 }
-                k.w_and_f(r2)
+                let (w, f) = k.w_and_f(r2);
+                pair_terms::<ART, POW4>(di, dj, w, f, c, ai, aj)
+            },
+        );
+    }
+}
+
+/// The pair's terms of (17) and (18), added to both particles' sums.
+#[inline(always)]
+fn pair_terms<const ART: bool, const POW4: bool>(
+    di: &PairData,
+    dj: &PairData,
+    w: f64,
+    f: f64,
+    c: &PairConst,
+    ai: &mut [f64; 3],
+    aj: &mut [f64; 3],
+) {
+    let h = c.h;
+    {
+        let xij = di.x - dj.x;
+        let g = xij * f;
+        let mut sxx = di.s[0] + dj.s[0];
+        let mut sxy = di.s[1] + dj.s[1];
+        let mut syx = di.s[2] + dj.s[2];
+        let mut syy = di.s[3] + dj.s[3];
+        if ART {
+            let x = w * c.inv_wdx;
+            let f = if POW4 {
+                let x2 = x * x;
+                x2 * x2
+            } else {
+                x.powf(c.art_n)
             };
-            let g = xij * f;
-            let mut sxx = di.s[0] + dj.s[0];
-            let mut sxy = di.s[1] + dj.s[1];
-            let mut syx = di.s[2] + dj.s[2];
-            let mut syy = di.s[3] + dj.s[3];
-            if ART {
-                let x = w * c.inv_wdx;
-                let f = if POW4 {
-                    let x2 = x * x;
-                    x2 * x2
-                } else {
-                    x.powf(c.art_n)
-                };
-                sxx += f * (di.art[0] + dj.art[0]);
-                sxy += f * (di.art[1] + dj.art[1]);
-                syx += f * (di.art[2] + dj.art[2]);
-                syy += f * (di.art[3] + dj.art[3]);
-            }
-            let vij = di.v - dj.v;
-            let pv = viscosity(
-                vij,
-                xij,
-                h,
-                0.5 * (di.c0 + dj.c0),
-                0.5 * (di.rho + dj.rho),
-                c.alpha,
-                c.beta,
-            );
-            sxx -= pv;
-            syy -= pv;
-            let fx = sxx * g.x + sxy * g.y;
-            let fy = syx * g.x + syy * g.y;
-            let e = (di.p + dj.p + pv) * vij.dot(g);
-            let (mi, mj) = (di.mass, dj.mass);
-            ai[0] += mj * fx;
-            ai[1] += mj * fy;
-            ai[2] += mj * e;
-            aj[0] -= mi * fx;
-            aj[1] -= mi * fy;
-            aj[2] += mi * e;
-        },
-    );
+            sxx += f * (di.art[0] + dj.art[0]);
+            sxy += f * (di.art[1] + dj.art[1]);
+            syx += f * (di.art[2] + dj.art[2]);
+            syy += f * (di.art[3] + dj.art[3]);
+        }
+        let vij = di.v - dj.v;
+        let pv = viscosity(
+            vij,
+            xij,
+            h,
+            0.5 * (di.c0 + dj.c0),
+            0.5 * (di.rho + dj.rho),
+            c.alpha,
+            c.beta,
+        );
+        sxx -= pv;
+        syy -= pv;
+        let fx = sxx * g.x + sxy * g.y;
+        let fy = syx * g.x + syy * g.y;
+        let e = (di.p + dj.p + pv) * vij.dot(g);
+        let (mi, mj) = (di.mass, dj.mass);
+        ai[0] += mj * fx;
+        ai[1] += mj * fy;
+        ai[2] += mj * e;
+        aj[0] -= mi * fx;
+        aj[1] -= mi * fy;
+        aj[2] += mi * e;
+    }
 }

@@ -22,7 +22,7 @@
 
 use crate::components::{BoundaryParticle, Damage, Kinematics, Particle};
 use crate::particle_table;
-use crate::resources::{BoundarySnapshot, NeighborList, SimConfig};
+use crate::resources::{ActivePair, BoundarySnapshot, NeighborList, SimConfig};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -83,13 +83,21 @@ impl Grid {
     /// Calls `f` for every point in the 3×3 block of cells around `p`.
     #[inline(always)]
     fn for_near(&self, p: DVec2, mut f: impl FnMut(usize)) {
+        self.for_near_slots(p, |s| f(self.order[s] as usize));
+    }
+
+    /// Calls `f` with the slot (position in `order`) of every point in the 3×3 block of
+    /// cells around `p`, in the order of [`for_near`](Self::for_near): three runs of
+    /// consecutive slots.
+    #[inline(always)]
+    fn for_near_slots(&self, p: DVec2, mut f: impl FnMut(usize)) {
         let (cx, cy) = self.coords(p);
         for y in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
             let row = y * self.nx;
             let a = self.start[row + cx.saturating_sub(1)] as usize;
             let b = self.start[row + (cx + 1).min(self.nx - 1) + 1] as usize;
-            for &k in &self.order[a..b] {
-                f(k as usize);
+            for s in a..b {
+                f(s);
             }
         }
     }
@@ -161,7 +169,16 @@ pub fn neighbors(
         rebuild(&mut nl, kin, part, dmg, &snap.x, radius, debris_radius);
     }
     // Positions have moved since the kernel values were stored.
-    nl.wf_fresh = false;
+    nl.active_fresh = false;
+}
+
+/// A particle as the list build tests it, in cell order.
+#[derive(Clone, Copy)]
+struct Slot {
+    x: DVec2,
+    j: u32,
+    body: u16,
+    valid: bool,
 }
 
 fn rebuild(
@@ -185,17 +202,31 @@ fn rebuild(
     let bgrid = Grid::new(bx, lo, hi, cell);
     let r2 = radius * radius;
 
-    let same = |i: usize, j: usize| {
-        j > i && dmg[j].valid && part[j].body == part[i].body && (x[i] - x[j]).length_squared() < r2
+    // What the tests read of a candidate, copied in cell order: the candidates of a particle
+    // are then three runs of consecutive records instead of gathers from three columns.
+    let slots: Vec<Slot> = grid
+        .order
+        .par_iter()
+        .map(|&j| {
+            let j = j as usize;
+            Slot {
+                x: x[j],
+                j: j as u32,
+                body: part[j].body,
+                valid: dmg[j].valid,
+            }
+        })
+        .collect();
+    let same = |i: usize, bi: u16, c: &Slot| {
+        c.j as usize > i && c.valid && c.body == bi && (x[i] - c.x).length_squared() < r2
     };
-    let other = |i: usize, j: usize| {
-        dmg[j].valid && part[j].body != part[i].body && (x[i] - x[j]).length_squared() < r2
-    };
+    let other =
+        |i: usize, bi: u16, c: &Slot| c.valid && c.body != bi && (x[i] - c.x).length_squared() < r2;
     // Repulsion candidates (systems/repulsion.rs): invalid j near a valid i; any j near an
     // invalid i.
     let rd2 = debris_radius * debris_radius;
-    let debris = |i: usize, j: usize| {
-        j != i && !(dmg[i].valid && dmg[j].valid) && (x[i] - x[j]).length_squared() < rd2
+    let debris = |i: usize, c: &Slot| {
+        c.j as usize != i && !(dmg[i].valid && c.valid) && (x[i] - c.x).length_squared() < rd2
     };
     let any_invalid = dmg.iter().any(|d| !d.valid);
     // Pass 1: counts (SPH, cross-body, boundary, repulsion) to size the lists.
@@ -203,14 +234,16 @@ fn rebuild(
         .into_par_iter()
         .map(|i| {
             let mut c = [0u32; 4];
+            let bi = part[i].body;
             if dmg[i].valid {
-                grid.for_near(x[i], |j| {
-                    c[0] += same(i, j) as u32;
-                    c[1] += other(i, j) as u32;
-                    c[3] += (any_invalid && debris(i, j)) as u32;
+                grid.for_near_slots(x[i], |s| {
+                    let cand = &slots[s];
+                    c[0] += same(i, bi, cand) as u32;
+                    c[1] += other(i, bi, cand) as u32;
+                    c[3] += (any_invalid && debris(i, cand)) as u32;
                 });
             } else {
-                grid.for_near(x[i], |j| c[3] += debris(i, j) as u32);
+                grid.for_near_slots(x[i], |s| c[3] += debris(i, &slots[s]) as u32);
             }
             bgrid.for_near(x[i], |b| {
                 c[2] += ((x[i] - bx[b]).length_squared() < r2) as u32;
@@ -245,26 +278,29 @@ fn rebuild(
         .for_each(|(i, ((((row, drow), reach), crow), brow))| {
             *reach = i as u32;
             let mut cd = 0;
+            let bi = part[i].body;
             if dmg[i].valid {
                 let (mut c, mut cc) = (0, 0);
-                grid.for_near(x[i], |j| {
-                    if same(i, j) {
-                        row[c] = j as u32;
+                grid.for_near_slots(x[i], |s| {
+                    let cand = &slots[s];
+                    if same(i, bi, cand) {
+                        row[c] = cand.j;
                         c += 1;
-                        *reach = (*reach).max(j as u32);
-                    } else if other(i, j) {
-                        crow[cc] = j as u32;
+                        *reach = (*reach).max(cand.j);
+                    } else if other(i, bi, cand) {
+                        crow[cc] = cand.j;
                         cc += 1;
                     }
-                    if any_invalid && debris(i, j) {
-                        drow[cd] = j as u32;
+                    if any_invalid && debris(i, cand) {
+                        drow[cd] = cand.j;
                         cd += 1;
                     }
                 });
             } else {
-                grid.for_near(x[i], |j| {
-                    if debris(i, j) {
-                        drow[cd] = j as u32;
+                grid.for_near_slots(x[i], |s| {
+                    let cand = &slots[s];
+                    if debris(i, cand) {
+                        drow[cd] = cand.j;
                         cd += 1;
                     }
                 });
@@ -424,35 +460,49 @@ where
         });
 }
 
-/// [`pair_pass`] that also writes one value per pair: `pair(&pre_i, j, out_p, sum_i,
-/// sum_j)` with `out_p` the pair's element of `out` (len `nl.pairs.len()`).
-pub fn pair_pass_store<T, S, I, P, F>(
-    nl: &NeighborList,
+/// [`pair_pass`] that also keeps the pairs inside the kernel support: `pair(&pre_i, j, sum_i,
+/// sum_j)` adds the pair's contributions and returns (inside, W, (dW/dr)/r); the pairs
+/// inside are written to `nl.active` (row `i` from `start[i]`, `active_count[i]` entries)
+/// for [`pair_pass_active`], in list order, with a conditional increment.
+///
+/// **Decision (speed)**: the momentum pass then visits only the pairs inside the support:
+/// 73 % of the list in the fe_can lattice, 80 % late in the stroke (the rest is the skin),
+/// and has no distance branch. Measured with `farm-bench` (median of 6 runs in turn,
+/// new/old wall): 1.00 on fe_can's first 3,000 steps, 0.98 on 1,500 steps from the
+/// particle state of a frame at t = 2.4 ms. The results are bit-identical (the same pairs,
+/// the same order). Tried and not kept: the density pass without a distance branch (the
+/// spline's pieces blended, zero beyond the support): callgrind's branch model counted 5×
+/// fewer mispredictions, but the machine ran it 1.26× slower (more arithmetic, and its
+/// predictor already learns those branches).
+pub fn pair_pass_compact<T, I, P, F>(
+    nl: &mut NeighborList,
     n: usize,
     scr: &mut PairScratch<T>,
-    out: &mut [S],
     pre: P,
     pair: F,
 ) where
     T: Accum,
-    S: Send,
     P: Fn(usize) -> I + Sync,
-    F: Fn(&I, usize, &mut S, &mut T, &mut T) + Sync,
+    F: Fn(&I, usize, &mut T, &mut T) -> (bool, f64, f64) + Sync,
 {
     blocks(nl, n, scr);
     let (start, pairs) = (&nl.start, &nl.pairs);
+    nl.active.resize(pairs.len(), ActivePair::default());
+    nl.active_count.resize(n, 0);
     let mut chunks = Vec::with_capacity(scr.blocks.len());
-    let mut rest = out;
+    let (mut rest, mut crest) = (&mut nl.active[..], &mut nl.active_count[..]);
     for &(lo, hi, _) in &scr.blocks {
         let (c, r) = rest.split_at_mut((start[hi] - start[lo]) as usize);
-        chunks.push(c);
+        let (cc, cr) = crest.split_at_mut(hi - lo);
+        chunks.push((c, cc));
         rest = r;
+        crest = cr;
     }
     scr.blocks
         .par_iter()
         .zip(scr.bufs.par_iter_mut())
         .zip(chunks)
-        .for_each(|((&(lo, hi, end), buf), out)| {
+        .for_each(|((&(lo, hi, end), buf), (out, count))| {
             buf.clear();
             buf.resize(end - lo, T::ZERO);
             let base = start[lo] as usize;
@@ -460,9 +510,55 @@ pub fn pair_pass_store<T, S, I, P, F>(
                 let d = pre(i);
                 let mut a = T::ZERO;
                 let (p0, p1) = (start[i] as usize, start[i + 1] as usize);
-                for (o, &j) in out[p0 - base..p1 - base].iter_mut().zip(&pairs[p0..p1]) {
+                let row = &mut out[p0 - base..p1 - base];
+                let mut k = 0;
+                for &j in &pairs[p0..p1] {
                     let j = j as usize;
-                    pair(&d, j, o, &mut a, &mut buf[j - lo]);
+                    let (inside, w, f) = pair(&d, j, &mut a, &mut buf[j - lo]);
+                    // k ≤ the pairs visited before this one < row.len(); a pair outside
+                    // the support is overwritten by the next one or left past the count.
+                    row[k] = ActivePair { w, f, j: j as u32 };
+                    k += inside as usize;
+                }
+                count[i - lo] = k as u32;
+                buf[i - lo].add(&a);
+            }
+        });
+    nl.active_fresh = true;
+}
+
+/// Visits the pairs that the last [`pair_pass_compact`] found inside the support, each once:
+/// `pair(&pre_i, j, w, f, sum_i, sum_j)` with W and (dW/dr)/r of the pair.
+pub fn pair_pass_active<T, I, P, F>(
+    nl: &NeighborList,
+    n: usize,
+    scr: &mut PairScratch<T>,
+    pre: P,
+    pair: F,
+) where
+    T: Accum,
+    P: Fn(usize) -> I + Sync,
+    F: Fn(&I, usize, f64, f64, &mut T, &mut T) + Sync,
+{
+    assert!(
+        nl.active_fresh && nl.active_count.len() == n,
+        "the pairs inside the support are not found for this step"
+    );
+    blocks(nl, n, scr);
+    let (start, active, count) = (&nl.start, &nl.active, &nl.active_count);
+    scr.blocks
+        .par_iter()
+        .zip(scr.bufs.par_iter_mut())
+        .for_each(|(&(lo, hi, end), buf)| {
+            buf.clear();
+            buf.resize(end - lo, T::ZERO);
+            for i in lo..hi {
+                let d = pre(i);
+                let mut a = T::ZERO;
+                let p0 = start[i] as usize;
+                for e in &active[p0..p0 + count[i] as usize] {
+                    let j = e.j as usize;
+                    pair(&d, j, e.w, e.f, &mut a, &mut buf[j - lo]);
                 }
                 buf[i - lo].add(&a);
             }

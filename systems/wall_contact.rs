@@ -54,25 +54,33 @@ pub fn wall_contact(
     cfg: Res<SimConfig>,
     mut bounds: ResMut<Boundaries>,
 ) {
-    let Some((kin, part, mat, dmg, mut acc)) = particle_table!(q) else {
+    let Some((kin, part, mat, _dmg, mut acc)) = particle_table!(q) else {
         return;
     };
     let acc = acc.bypass_change_detection();
     let nb = bounds.0.len();
     let r0 = cfg.wall_range;
     let inv_dx = 1.0 / cfg.dx;
-    let k = cfg.wall_penalty;
-    let forces = acc
-        .par_iter_mut()
+    let k_pen = cfg.wall_penalty;
+    // Reactions summed per fixed chunk of rows and the chunks in order, so that the reported
+    // force has the same bits on any number of threads and in every run (a rayon fold
+    // splits where the scheduler does).
+    const CHUNK: usize = 512;
+    let partial: Vec<Vec<DVec2>> = acc
+        .par_chunks_mut(CHUNK)
         .enumerate()
-        .fold(
-            || vec![DVec2::ZERO; nb],
-            |mut f, (i, out)| {
-                if part[i].fixed || nl.bcount.is_empty() {
-                    return f;
+        .map(|(c, rows)| {
+            let mut f = vec![DVec2::ZERO; nb];
+            if nl.bcount.is_empty() {
+                return f;
+            }
+            for (k, out) in rows.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                if part[i].fixed {
+                    continue;
                 }
                 let xi = kin[i].x;
-                let dcoef = k * mat[i].cl * mat[i].cl;
+                let dcoef = k_pen * mat[i].cl * mat[i].cl;
                 for &b in nl.boundary(i) {
                     let b = b as usize;
                     let rel = xi - snap.x[b];
@@ -99,19 +107,16 @@ pub fn wall_contact(
                     out.a += a;
                     f[snap.boundary[b] as usize] -= part[i].mass * a;
                 }
-                let _ = dmg;
-                f
-            },
-        )
-        .reduce(
-            || vec![DVec2::ZERO; nb],
-            |mut a, b| {
-                for (x, y) in a.iter_mut().zip(b) {
-                    *x += y;
-                }
-                a
-            },
-        );
+            }
+            f
+        })
+        .collect();
+    let mut forces = vec![DVec2::ZERO; nb];
+    for p in partial {
+        for (x, y) in forces.iter_mut().zip(p) {
+            *x += y;
+        }
+    }
     for (info, f) in bounds.0.iter_mut().zip(forces) {
         info.force = f;
     }

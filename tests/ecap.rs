@@ -5,6 +5,7 @@ mod common;
 use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
 use ecap_ecs::Simulation;
 use ecap_ecs::components::BoundaryParticle;
+use ecap_ecs::export::ColumnData;
 use ecap_ecs::run::{RunOptions, run};
 use ecap_ecs::scene::load_str;
 
@@ -210,4 +211,85 @@ fn particle_behind_a_die_wall_is_put_back_and_counted() {
         "{}",
         g.max_depth
     );
+}
+
+/// A run gives the same bits on one and on two threads: the particle frames and the time
+/// series, including the punch and die reactions (summed per fixed chunk of rows, not per
+/// rayon split). fe_can at dx = 1 mm (~500 particles), 400 steps.
+#[test]
+fn runs_are_bit_identical_on_one_and_two_threads() {
+    let out: Vec<_> = [1, 2]
+        .iter()
+        .map(|&threads| {
+            let dir = tempfile::tempdir().unwrap();
+            let ls = common::load("fe_can.ron", &[("numerics.dx", "0.001")]);
+            let mut sim = Simulation::new(ls);
+            let opts = RunOptions {
+                out: Some(dir.path().to_path_buf()),
+                steps: Some(400),
+                ..Default::default()
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let rep = pool.install(|| run(&mut sim, &opts)).unwrap();
+            assert!(rep.failure.is_none(), "{:?}", rep.failure);
+            let read = |f: &str| ecap_ecs::export::read_table(&dir.path().join(f)).unwrap();
+            (read("series.parquet"), read("frames/frame_00001.parquet"))
+        })
+        .collect();
+    assert!(out[0].0.columns[0].data != ColumnData::F64(vec![]));
+    assert!(
+        out[0].0 == out[1].0,
+        "series differ between 1 and 2 threads"
+    );
+    assert!(
+        out[0].1 == out[1].1,
+        "final frames differ between 1 and 2 threads"
+    );
+}
+
+/// `--profile` with an output directory writes `profile.parquet`: one row per series row,
+/// with the wall time, the list builds and each planned system's accumulated seconds, which
+/// never decrease.
+#[test]
+fn profiled_run_writes_the_cost_timeline() {
+    let dir = tempfile::tempdir().unwrap();
+    let ls = common::load("fe_can.ron", &[("numerics.dx", "0.001")]);
+    let mut sim = Simulation::builder(ls).profile(true).build();
+    let opts = RunOptions {
+        out: Some(dir.path().to_path_buf()),
+        steps: Some(300),
+        ..Default::default()
+    };
+    run(&mut sim, &opts).unwrap();
+    let tl = ecap_ecs::export::read_table(&dir.path().join("profile.parquet")).unwrap();
+    let series = ecap_ecs::export::read_table(&dir.path().join("series.parquet")).unwrap();
+    let col = |t: &ecap_ecs::export::Table, name: &str| match &t
+        .columns
+        .iter()
+        .find(|c| c.name == name)
+        .unwrap_or_else(|| panic!("no column {name}"))
+        .data
+    {
+        ColumnData::F64(v) => v.clone(),
+        other => panic!("{name}: {other:?}"),
+    };
+    assert_eq!(col(&tl, "step"), col(&series, "step"));
+    for name in [
+        "wall",
+        "list_builds",
+        "density_s",
+        "momentum_s",
+        "neighbors_s",
+    ] {
+        let v = col(&tl, name);
+        assert!(
+            v.windows(2).all(|w| w[1] >= w[0]),
+            "{name} decreases: {v:?}"
+        );
+    }
+    assert!(*col(&tl, "momentum_s").last().unwrap() > 0.0);
+    assert!(*col(&tl, "list_builds").last().unwrap() >= 1.0);
 }

@@ -1,0 +1,182 @@
+//! Times the step from the particle state of a written frame: a way to profile late in a
+//! stroke without running the stroke first.
+//!
+//! ```text
+//! cargo run --profile dist --example from_frame -- SCENE [FRAME.parquet|-] [STEPS] [--set PATH=VALUE]...
+//! ```
+//!
+//! The scene is built as usual and stepped 20 times; then, with a frame, every particle takes
+//! the frame's position, velocity, density, pressure, deviatoric stress, plastic strain,
+//! damage, validity and energy (matched by `id`), the clock its time, and the lists are
+//! rebuilt; after 20 more steps, `STEPS` steps (default 1,000) are timed system by system.
+//!
+//! **Approximate restart**: a frame does not hold the stress and density rates, the
+//! artificial stress or the debris contact distances, so the first steps after loading are
+//! a small transient; with coupled damage it can fail a cascade of particles. For timing
+//! the late stroke, pass `--set numerics.damage_coupling=Uncoupled`. This is not a
+//! checkpoint: the run does not continue the original one bit for bit.
+
+use anyhow::{Context, Result, anyhow, bail};
+use arrow_array::{Array, BooleanArray, Float64Array, RecordBatch, UInt32Array};
+use ecap_ecs::Simulation;
+use ecap_ecs::components::{Damage, Density, Energy, Kinematics, Particle, Stress};
+use ecap_ecs::resources::{NeighborList, SimClock, SimConfig};
+use ecap_ecs::schedule::SystemTimes;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use std::path::Path;
+use std::time::Instant;
+
+fn f64s(batches: &[RecordBatch], name: &str) -> Result<Vec<f64>> {
+    let mut out = Vec::new();
+    for b in batches {
+        let c = b
+            .column_by_name(name)
+            .ok_or_else(|| anyhow!("frame has no column {name}"))?;
+        let a = c
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .ok_or_else(|| anyhow!("column {name} is not Float64"))?;
+        out.extend_from_slice(a.values());
+    }
+    Ok(out)
+}
+
+/// Loads a frame's particle state into `sim`.
+fn load_frame(sim: &mut Simulation, path: &Path) -> Result<()> {
+    let file = std::fs::File::open(path).with_context(|| format!("{}", path.display()))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file)?;
+    let time: f64 = builder
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()
+        .and_then(|kv| kv.iter().find(|k| k.key == "time_s"))
+        .and_then(|k| k.value.as_ref())
+        .ok_or_else(|| anyhow!("{}: no time_s metadata", path.display()))?
+        .parse()?;
+    let batches = builder.build()?.collect::<Result<Vec<_>, _>>()?;
+    let mut id = Vec::new();
+    let mut valid = Vec::new();
+    for b in &batches {
+        let ids = b
+            .column_by_name("id")
+            .and_then(|c| c.as_any().downcast_ref::<UInt32Array>())
+            .ok_or_else(|| anyhow!("frame has no UInt32 column id"))?;
+        id.extend_from_slice(ids.values());
+        let v = b
+            .column_by_name("valid")
+            .and_then(|c| c.as_any().downcast_ref::<BooleanArray>())
+            .ok_or_else(|| anyhow!("frame has no Boolean column valid"))?;
+        valid.extend((0..v.len()).map(|k| v.value(k)));
+    }
+    let col = |n| f64s(&batches, n);
+    let (x, y, vx, vy) = (col("x")?, col("y")?, col("vx")?, col("vy")?);
+    let (rho, p, e) = (col("rho")?, col("pressure")?, col("energy")?);
+    let tau = [
+        col("tau_xx")?,
+        col("tau_yy")?,
+        col("tau_zz")?,
+        col("tau_xy")?,
+    ];
+    let (seq, eps, dmg) = (col("seq")?, col("eq_strain")?, col("damage")?);
+    let n = sim.particle_count();
+    if id.len() != n {
+        bail!("frame has {} particles, the scene {n}", id.len());
+    }
+    let mut row_of = vec![usize::MAX; n];
+    for (k, &i) in id.iter().enumerate() {
+        *row_of
+            .get_mut(i as usize)
+            .ok_or_else(|| anyhow!("frame id {i} out of range"))? = k;
+    }
+    let dx = sim.world.resource::<SimConfig>().dx;
+    let mut q = sim.world.query::<(
+        &Particle,
+        &mut Kinematics,
+        &mut Density,
+        &mut Stress,
+        &mut Damage,
+        &mut Energy,
+    )>();
+    for (pa, mut kin, mut den, mut st, mut dm, mut en) in q.iter_mut(&mut sim.world) {
+        let k = row_of[pa.id as usize];
+        kin.x = glam::DVec2::new(x[k], y[k]);
+        kin.v = glam::DVec2::new(vx[k], vy[k]);
+        den.rho = rho[k];
+        den.p = p[k];
+        den.drho = 0.0;
+        st.tau = [tau[0][k], tau[1][k], tau[2][k], tau[3][k]];
+        st.dtau = [0.0; 4];
+        st.seq = seq[k];
+        st.eps_p = eps[k];
+        dm.d = dmg[k];
+        dm.valid = valid[k];
+        dm.debris_r0 = if valid[k] { 0.0 } else { dx };
+        en.e = e[k];
+    }
+    sim.world.resource_mut::<SimClock>().t = time;
+    sim.world.resource_mut::<NeighborList>().dirty = true;
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    let mut args = std::env::args().skip(1);
+    let mut pos = Vec::new();
+    let mut sets = Vec::new();
+    while let Some(a) = args.next() {
+        if a == "--set" {
+            let kv = args
+                .next()
+                .ok_or_else(|| anyhow!("--set needs PATH=VALUE"))?;
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| anyhow!("--set {kv}: expected PATH=VALUE"))?;
+            sets.push((k.to_string(), v.to_string()));
+        } else {
+            pos.push(a);
+        }
+    }
+    let scene = pos.first().ok_or_else(|| {
+        anyhow!("usage: from_frame SCENE [FRAME|-] [STEPS] [--set PATH=VALUE]...")
+    })?;
+    let (file, text) = match ecap_ecs::shipped::find(scene) {
+        Some((f, t)) if !Path::new(scene).is_file() => (f.to_string(), t.to_string()),
+        _ => (
+            scene.clone(),
+            std::fs::read_to_string(scene).with_context(|| scene.clone())?,
+        ),
+    };
+    let loaded = ecap_ecs::scene::load_str(&text, &file, &sets)?;
+    let frame = pos.get(1).filter(|f| *f != "-");
+    let steps: usize = pos.get(2).map_or(Ok(1000), |s| s.parse())?;
+    let mut sim = Simulation::builder(loaded).profile(true).build();
+    let advance = |sim: &mut Simulation, k: usize| -> Result<()> {
+        for _ in 0..k {
+            sim.step().map_err(|e| anyhow!("{e}"))?;
+        }
+        Ok(())
+    };
+    advance(&mut sim, 20)?;
+    if let Some(f) = frame {
+        load_frame(&mut sim, Path::new(f))?;
+        advance(&mut sim, 20)?;
+    }
+    let before = sim.world.resource::<SystemTimes>().seconds.clone();
+    let builds = sim.world.resource::<NeighborList>().rebuilds;
+    let start = Instant::now();
+    advance(&mut sim, steps)?;
+    let wall = start.elapsed().as_secs_f64();
+    let times = sim.world.resource::<SystemTimes>();
+    let nl = sim.world.resource::<NeighborList>();
+    println!(
+        "{steps} steps from t = {:.4e} s: {:.3} ms per step, {} listed pairs, {} list builds",
+        sim.clock().t,
+        wall / steps as f64 * 1e3,
+        nl.pairs.len(),
+        nl.rebuilds - builds
+    );
+    for (k, name) in times.names.iter().enumerate() {
+        let ms = (times.seconds[k] - before[k]) / steps as f64 * 1e3;
+        println!("  {name:<16} {ms:8.3} ms per step");
+    }
+    Ok(())
+}
