@@ -8,7 +8,8 @@
 //! The scene is built as usual and stepped 20 times; then, with a frame, every particle takes
 //! the frame's position, velocity, density, pressure, deviatoric stress, plastic strain,
 //! damage, validity and energy (matched by `id`), the clock its time, and the lists are
-//! rebuilt; after 20 more steps, `STEPS` steps (default 1,000) are timed system by system.
+//! rebuilt; after 20 more steps, `STEPS` steps (default 1,000) are timed system by system,
+//! then 50 forced list builds.
 //!
 //! **Approximate restart**: a frame does not hold the stress and density rates, the
 //! artificial stress or the debris contact distances, so the first steps after loading are
@@ -178,5 +179,19 @@ fn main() -> Result<()> {
         let ms = (times.seconds[k] - before[k]) / steps as f64 * 1e3;
         println!("  {name:<16} {ms:8.3} ms per step");
     }
+    // A forced list build in this state, alone (as criterion's `system/neighbors_rebuild`).
+    let mut s = bevy_ecs::schedule::Schedule::default();
+    s.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
+    s.add_systems(ecap_ecs::systems::neighbors::neighbors);
+    let builds = 50;
+    let start = Instant::now();
+    for _ in 0..builds {
+        sim.world.resource_mut::<NeighborList>().dirty = true;
+        s.run(&mut sim.world);
+    }
+    println!(
+        "  a forced list build: {:.3} ms",
+        start.elapsed().as_secs_f64() / builds as f64 * 1e3
+    );
     Ok(())
 }
