@@ -159,6 +159,8 @@ pub struct NeighborList {
     pub x_build: Vec<DVec2>,
     /// Cross-body slots per particle.
     pub cstride: usize,
+    /// The particles with at least one contact candidate (`ccount > 0`), ascending.
+    pub cross_rows: Vec<u32>,
     /// Cross-body (contact) neighbour count per particle: valid particles of other bodies
     /// within the list radius.
     pub ccount: Vec<u32>,

@@ -140,37 +140,55 @@ pub fn body_contact(
     let kernel = cfg.kernel;
     let r0 = cfg.dx;
     let k = cfg.wall_penalty;
+    // Only the particles with contact candidates take part (a third of fe_can's): the
+    // loops run over them alone, so the threads share the work that exists.
+    let rows = &nl.cross_rows;
+    normals.clear();
     normals.resize(kin.len(), DVec2::ZERO);
     // A normal is needed only where some other-body particle is within r₀ (the pair force is
     // zero beyond it, and a pair within r₀ is within r₀ for both sides).
-    normals.par_iter_mut().enumerate().for_each(|(i, n)| {
-        let xi = kin[i].x;
-        let close = nl
-            .cross(i)
-            .iter()
-            .any(|&j| (xi - kin[j as usize].x).length_squared() < r0 * r0);
-        *n = if close && dmg[i].valid {
-            other_body_normal(i, &nl, kin, part, den, &kernel)
-        } else {
-            DVec2::ZERO
-        };
-    });
-    let normals = &*normals;
-    acc.par_iter_mut().enumerate().for_each(|(i, out)| {
-        let (xi, mi, ci, ni) = (kin[i].x, part[i].mass, mat[i].cl, normals[i]);
-        let mut f = DVec2::ZERO;
-        for &j in nl.cross(i) {
-            let j = j as usize;
-            let e = pair_direction(xi - kin[j].x, ni, normals[j], r0);
-            if e == DVec2::ZERO {
-                continue;
+    let found: Vec<DVec2> = rows
+        .par_iter()
+        .map(|&i| {
+            let i = i as usize;
+            let xi = kin[i].x;
+            let close = nl
+                .cross(i)
+                .iter()
+                .any(|&j| (xi - kin[j as usize].x).length_squared() < r0 * r0);
+            if close && dmg[i].valid {
+                other_body_normal(i, &nl, kin, part, den, &kernel)
+            } else {
+                DVec2::ZERO
             }
-            let mj = part[j].mass;
-            let c = ci.min(mat[j].cl);
-            f += (mi * mj / (mi + mj)) * (k * c * c) * e;
-        }
-        out.a += f / mi;
-    });
+        })
+        .collect();
+    for (&i, n) in rows.iter().zip(found) {
+        normals[i as usize] = n;
+    }
+    let normals = &*normals;
+    let forces: Vec<DVec2> = rows
+        .par_iter()
+        .map(|&i| {
+            let i = i as usize;
+            let (xi, mi, ci, ni) = (kin[i].x, part[i].mass, mat[i].cl, normals[i]);
+            let mut f = DVec2::ZERO;
+            for &j in nl.cross(i) {
+                let j = j as usize;
+                let e = pair_direction(xi - kin[j].x, ni, normals[j], r0);
+                if e == DVec2::ZERO {
+                    continue;
+                }
+                let mj = part[j].mass;
+                let c = ci.min(mat[j].cl);
+                f += (mi * mj / (mi + mj)) * (k * c * c) * e;
+            }
+            f / mi
+        })
+        .collect();
+    for (&i, f) in rows.iter().zip(forces) {
+        acc[i as usize].a += f;
+    }
 }
 
 #[cfg(test)]

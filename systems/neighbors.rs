@@ -127,18 +127,24 @@ pub fn neighbors(
     mut nl: ResMut<NeighborList>,
     mut snap: ResMut<BoundarySnapshot>,
 ) {
-    // Boundary particles as flat arrays (few, copied every step).
+    // Boundary particles as flat arrays: positions and velocities every step, the fixed
+    // attributes when the set changes.
+    let nb = bq.iter().len();
+    if snap.n.len() != nb {
+        snap.n.clear();
+        snap.boundary.clear();
+        snap.corner.clear();
+        for b in bq.iter() {
+            snap.n.push(b.normal);
+            snap.boundary.push(b.boundary);
+            snap.corner.push(b.corner);
+        }
+    }
     snap.x.clear();
     snap.v.clear();
-    snap.n.clear();
-    snap.boundary.clear();
-    snap.corner.clear();
     for b in bq.iter() {
         snap.x.push(b.x);
         snap.v.push(b.v);
-        snap.n.push(b.normal);
-        snap.boundary.push(b.boundary);
-        snap.corner.push(b.corner);
     }
     let Some((kin, part, dmg)) = particle_table!(q) else {
         return;
@@ -257,6 +263,9 @@ fn rebuild(
     nl.bstride = bstride;
     nl.ccount.clear();
     nl.ccount.extend(counts.iter().map(|c| c[1]));
+    nl.cross_rows.clear();
+    nl.cross_rows
+        .extend((0..n as u32).filter(|&i| counts[i as usize][1] > 0));
     nl.bcount.clear();
     nl.bcount.extend(counts.iter().map(|c| c[2]));
     compressed_rows(&counts, 0, &mut nl.start, &mut nl.pairs);
