@@ -13,8 +13,8 @@
 //! compression. It is antisymmetric in the pair, so Σ mᵢ/ρᵢ² ρ̇ᵢ-weighted mass is not created.
 //!
 //! Sums run over the same-body neighbours of the current list (invalid particles excluded),
-//! each pair visited once ([`crate::systems::neighbors::pair_pass`]): the continuity term
-//! vᵢⱼ·∇ᵢWᵢⱼ and the diffusion term are the same for both particles of a pair up to the
+//! each pair visited once ([`crate::systems::neighbors::pair_pass_compact`], which also
+//! keeps the pairs inside the support for the momentum pass): the continuity term vᵢⱼ·∇ᵢWᵢⱼ and the diffusion term are the same for both particles of a pair up to the
 //! mass and sign, so one kernel evaluation serves both.
 //!
 //! **Decision (speed)**: without the gradient correction, the same pair loop also sums the
@@ -96,8 +96,9 @@ pub fn density(
 /// `GRAD` the velocity gradient −Σⱼ Vⱼ vᵢⱼ ⊗ ∇ᵢWᵢⱼ (row-major, see
 /// [`crate::systems::strain_rate`]).
 ///
-/// Every listed pair goes through the same arithmetic (a pair outside the support adds
-/// exact zeros, W = f = 0), so the loop has no branch on the distance.
+/// A pair outside the support (the skin of the list) is skipped and not kept. Without the
+/// branch (the spline's pieces blended, zero beyond the support) the pass ran 1.26× slower
+/// (see [`pair_pass_compact`]).
 fn sums<const DIFF: bool, const GRAD: bool>(
     nl: &mut NeighborList,
     rec: &[PairRec],
