@@ -14,8 +14,9 @@
 //!
 //! Sums run over the same-body neighbours of the current list (invalid particles excluded),
 //! each pair visited once ([`crate::systems::neighbors::pair_pass_compact`], which also
-//! keeps the pairs inside the support for the momentum pass): the continuity term vᵢⱼ·∇ᵢWᵢⱼ and the diffusion term are the same for both particles of a pair up to the
-//! mass and sign, so one kernel evaluation serves both.
+//! keeps the pairs inside the support for the momentum pass): the continuity term vᵢⱼ·∇ᵢWᵢⱼ
+//! and the diffusion term are the same for both particles of a pair up to the mass and sign,
+//! so one kernel evaluation serves both.
 //!
 //! **Decision (speed)**: without the gradient correction, the same pair loop also sums the
 //! velocity gradient of [`crate::systems::strain_rate`] and writes the strain rate and spin,
