@@ -438,6 +438,31 @@ fn blocks<T: Accum>(nl: &NeighborList, n: usize, scr: &mut PairScratch<T>) {
     scr.bufs.resize_with(scr.blocks.len(), Vec::new);
 }
 
+/// The block driver of the symmetric pair passes: in parallel over the blocks of
+/// [`blocks`], zeroes the block's buffer over its span and calls `row(i, lo, extra, sum_i,
+/// buf)` for each of its rows, `buf[j - lo]` being particle `j`'s sum; `extra` is the block's
+/// element of `extras` (its slice of an output, or `()`).
+fn for_each_block<T, X, R>(scr: &mut PairScratch<T>, extras: Vec<X>, row: R)
+where
+    T: Accum,
+    X: Send,
+    R: Fn(usize, usize, &mut X, &mut T, &mut [T]) + Sync,
+{
+    scr.blocks
+        .par_iter()
+        .zip(scr.bufs.par_iter_mut())
+        .zip(extras)
+        .for_each(|((&(lo, hi, end), buf), mut extra)| {
+            buf.clear();
+            buf.resize(end - lo, T::ZERO);
+            for i in lo..hi {
+                let mut a = T::ZERO;
+                row(i, lo, &mut extra, &mut a, buf);
+                buf[i - lo].add(&a);
+            }
+        });
+}
+
 /// Visits every listed same-body pair (i, j > i) once. `pre(i)` gathers what particle `i`
 /// brings to all its pairs; `pair(&pre_i, j, p, sum_i, sum_j)` adds the contributions of
 /// pair number `p` (its index in `nl.pairs`) to both particles' sums. The sums are read
@@ -450,23 +475,15 @@ where
 {
     blocks(nl, n, scr);
     let (start, pairs) = (&nl.start, &nl.pairs);
-    scr.blocks
-        .par_iter()
-        .zip(scr.bufs.par_iter_mut())
-        .for_each(|(&(lo, hi, end), buf)| {
-            buf.clear();
-            buf.resize(end - lo, T::ZERO);
-            for i in lo..hi {
-                let d = pre(i);
-                let mut a = T::ZERO;
-                let (p0, p1) = (start[i] as usize, start[i + 1] as usize);
-                for (p, &j) in (p0..p1).zip(&pairs[p0..p1]) {
-                    let j = j as usize;
-                    pair(&d, j, p, &mut a, &mut buf[j - lo]);
-                }
-                buf[i - lo].add(&a);
-            }
-        });
+    let extras = vec![(); scr.blocks.len()];
+    for_each_block(scr, extras, |i, lo, _, a, buf| {
+        let d = pre(i);
+        let (p0, p1) = (start[i] as usize, start[i + 1] as usize);
+        for (p, &j) in (p0..p1).zip(&pairs[p0..p1]) {
+            let j = j as usize;
+            pair(&d, j, p, a, &mut buf[j - lo]);
+        }
+    });
 }
 
 /// [`pair_pass`] that also keeps the pairs inside the kernel support: `pair(&pre_i, j, sum_i,
@@ -507,32 +524,22 @@ pub fn pair_pass_compact<T, I, P, F>(
         rest = r;
         crest = cr;
     }
-    scr.blocks
-        .par_iter()
-        .zip(scr.bufs.par_iter_mut())
-        .zip(chunks)
-        .for_each(|((&(lo, hi, end), buf), (out, count))| {
-            buf.clear();
-            buf.resize(end - lo, T::ZERO);
-            let base = start[lo] as usize;
-            for i in lo..hi {
-                let d = pre(i);
-                let mut a = T::ZERO;
-                let (p0, p1) = (start[i] as usize, start[i + 1] as usize);
-                let row = &mut out[p0 - base..p1 - base];
-                let mut k = 0;
-                for &j in &pairs[p0..p1] {
-                    let j = j as usize;
-                    let (inside, w, f) = pair(&d, j, &mut a, &mut buf[j - lo]);
-                    // k ≤ the pairs visited before this one < row.len(); a pair outside
-                    // the support is overwritten by the next one or left past the count.
-                    row[k] = ActivePair { w, f, j: j as u32 };
-                    k += inside as usize;
-                }
-                count[i - lo] = k as u32;
-                buf[i - lo].add(&a);
-            }
-        });
+    for_each_block(scr, chunks, |i, lo, (out, count), a, buf| {
+        let d = pre(i);
+        let base = start[lo] as usize;
+        let (p0, p1) = (start[i] as usize, start[i + 1] as usize);
+        let row = &mut out[p0 - base..p1 - base];
+        let mut k = 0;
+        for &j in &pairs[p0..p1] {
+            let j = j as usize;
+            let (inside, w, f) = pair(&d, j, a, &mut buf[j - lo]);
+            // k ≤ the pairs visited before this one < row.len(); a pair outside the
+            // support is overwritten by the next one or left past the count.
+            row[k] = ActivePair { w, f, j: j as u32 };
+            k += inside as usize;
+        }
+        count[i - lo] = k as u32;
+    });
     nl.active_fresh = true;
 }
 
@@ -555,23 +562,15 @@ pub fn pair_pass_active<T, I, P, F>(
     );
     blocks(nl, n, scr);
     let (start, active, count) = (&nl.start, &nl.active, &nl.active_count);
-    scr.blocks
-        .par_iter()
-        .zip(scr.bufs.par_iter_mut())
-        .for_each(|(&(lo, hi, end), buf)| {
-            buf.clear();
-            buf.resize(end - lo, T::ZERO);
-            for i in lo..hi {
-                let d = pre(i);
-                let mut a = T::ZERO;
-                let p0 = start[i] as usize;
-                for e in &active[p0..p0 + count[i] as usize] {
-                    let j = e.j as usize;
-                    pair(&d, j, e.w, e.f, &mut a, &mut buf[j - lo]);
-                }
-                buf[i - lo].add(&a);
-            }
-        });
+    let extras = vec![(); scr.blocks.len()];
+    for_each_block(scr, extras, |i, lo, _, a, buf| {
+        let d = pre(i);
+        let p0 = start[i] as usize;
+        for e in &active[p0..p0 + count[i] as usize] {
+            let j = e.j as usize;
+            pair(&d, j, e.w, e.f, a, &mut buf[j - lo]);
+        }
+    });
 }
 
 /// Hands every particle's total of the last [`pair_pass`] to `finish(i, total, out_i)`,
