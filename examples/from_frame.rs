@@ -18,58 +18,42 @@
 //! checkpoint: the run does not continue the original one bit for bit.
 
 use anyhow::{Context, Result, anyhow, bail};
-use arrow_array::{Array, BooleanArray, Float64Array, RecordBatch, UInt32Array};
 use ecap_ecs::Simulation;
 use ecap_ecs::components::{Damage, Density, Energy, Kinematics, Particle, Stress};
+use ecap_ecs::export::{ColumnData, read_table};
 use ecap_ecs::resources::{NeighborList, SimClock, SimConfig};
 use ecap_ecs::schedule::SystemTimes;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use std::path::Path;
 use std::time::Instant;
 
-fn f64s(batches: &[RecordBatch], name: &str) -> Result<Vec<f64>> {
-    let mut out = Vec::new();
-    for b in batches {
-        let c = b
-            .column_by_name(name)
-            .ok_or_else(|| anyhow!("frame has no column {name}"))?;
-        let a = c
-            .as_any()
-            .downcast_ref::<Float64Array>()
-            .ok_or_else(|| anyhow!("column {name} is not Float64"))?;
-        out.extend_from_slice(a.values());
-    }
-    Ok(out)
-}
-
 /// Loads a frame's particle state into `sim`.
 fn load_frame(sim: &mut Simulation, path: &Path) -> Result<()> {
-    let file = std::fs::File::open(path).with_context(|| format!("{}", path.display()))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file)?;
-    let time: f64 = builder
-        .metadata()
-        .file_metadata()
-        .key_value_metadata()
-        .and_then(|kv| kv.iter().find(|k| k.key == "time_s"))
-        .and_then(|k| k.value.as_ref())
+    let frame = read_table(path)?;
+    let time: f64 = frame
+        .metadata
+        .iter()
+        .find(|(k, _)| k == "time_s")
         .ok_or_else(|| anyhow!("{}: no time_s metadata", path.display()))?
+        .1
         .parse()?;
-    let batches = builder.build()?.collect::<Result<Vec<_>, _>>()?;
-    let mut id = Vec::new();
-    let mut valid = Vec::new();
-    for b in &batches {
-        let ids = b
-            .column_by_name("id")
-            .and_then(|c| c.as_any().downcast_ref::<UInt32Array>())
-            .ok_or_else(|| anyhow!("frame has no UInt32 column id"))?;
-        id.extend_from_slice(ids.values());
-        let v = b
-            .column_by_name("valid")
-            .and_then(|c| c.as_any().downcast_ref::<BooleanArray>())
-            .ok_or_else(|| anyhow!("frame has no Boolean column valid"))?;
-        valid.extend((0..v.len()).map(|k| v.value(k)));
-    }
-    let col = |n| f64s(&batches, n);
+    let column = |name: &str| {
+        frame
+            .columns
+            .iter()
+            .find(|c| c.name == name)
+            .map(|c| &c.data)
+            .ok_or_else(|| anyhow!("{}: no column {name}", path.display()))
+    };
+    let col = |name: &str| match column(name)? {
+        ColumnData::F64(v) => Ok(v.clone()),
+        _ => bail!("{}: column {name} is not Float64", path.display()),
+    };
+    let ColumnData::U32(id) = column("id")? else {
+        bail!("{}: column id is not UInt32", path.display());
+    };
+    let ColumnData::Bool(valid) = column("valid")? else {
+        bail!("{}: column valid is not Boolean", path.display());
+    };
     let (x, y, vx, vy) = (col("x")?, col("y")?, col("vx")?, col("vy")?);
     let (rho, p, e) = (col("rho")?, col("pressure")?, col("energy")?);
     let tau = [
