@@ -97,9 +97,8 @@ pub fn density(
 /// `GRAD` the velocity gradient −Σⱼ Vⱼ vᵢⱼ ⊗ ∇ᵢWᵢⱼ (row-major, see
 /// [`crate::systems::strain_rate`]).
 ///
-/// A pair outside the support (the skin of the list) is skipped and not kept. Without the
-/// branch (the spline's pieces blended, zero beyond the support) the pass ran 1.26× slower
-/// (see [`pair_pass_compact`]).
+/// A pair outside the support (the skin of the list) is dropped before the arithmetic and
+/// not kept (see [`pair_pass_compact`]).
 fn sums<const DIFF: bool, const GRAD: bool>(
     nl: &mut NeighborList,
     rec: &[PairRec],
@@ -113,13 +112,11 @@ fn sums<const DIFF: bool, const GRAD: bool>(
         rec.len(),
         scr,
         |i| rec[i],
-        |ri, j, ai, aj| {
+        r2max,
+        |ri, j| (ri.x - rec[j].x).length_squared(),
+        |ri, j, r2, ai, aj| {
             let rj = &rec[j];
             let xij = ri.x - rj.x;
-            let r2 = xij.length_squared();
-            if r2 >= r2max {
-                return (false, 0.0, 0.0);
-            }
             let (w, f) = k.w_and_f(r2);
             let g = xij * f;
             let vij = ri.v - rj.v;
@@ -140,7 +137,7 @@ fn sums<const DIFF: bool, const GRAD: bool>(
                 ai[1] += rj.vol * t;
                 aj[1] -= ri.vol * t;
             }
-            (true, w, f)
+            (w, f)
         },
     );
 }

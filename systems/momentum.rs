@@ -53,14 +53,20 @@ use glam::DVec2;
 use rayon::prelude::*;
 
 /// Monaghan viscosity Πᵢⱼ (zero for separating pairs).
+///
+/// **Decision (speed)**: computed for every pair and selected, without a branch on the sign
+/// of vᵢⱼ·xᵢⱼ: in a sheared flow approaching and separating pairs alternate at random, and
+/// the mispredicted branch cost more than the arithmetic. The values are the same to the bit
+/// as the branching form's. Measured with `examples/from_frame` (1 thread, 1,000 steps from
+/// the particle state of fe_can at t = 2.2 ms): momentum pass 1.00–1.08 → 0.80–0.85 ms per
+/// step; from t = 0.6 ms 1.22–1.24 → 1.02–1.14 ms; in the first steps of the stroke, where
+/// the billet is compressed and the branch predictable, 0.94–0.99 → 1.07–1.14 ms.
 #[inline(always)]
 pub fn viscosity(vij: DVec2, xij: DVec2, h: f64, c: f64, rho: f64, alpha: f64, beta: f64) -> f64 {
     let vx = vij.dot(xij);
-    if vx >= 0.0 {
-        return 0.0;
-    }
     let mu = h * vx / (xij.length_squared() + 0.01 * h * h);
-    (-alpha * c * mu + beta * mu * mu) / rho
+    let pv = (-alpha * c * mu + beta * mu * mu) / rho;
+    std::hint::select_unpredictable(vx < 0.0, pv, 0.0)
 }
 
 /// What a particle contributes to its neighbours' momentum and energy sums.

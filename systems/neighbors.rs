@@ -486,30 +486,40 @@ where
     });
 }
 
-/// [`pair_pass`] that also keeps the pairs inside the kernel support: `pair(&pre_i, j, sum_i,
-/// sum_j)` adds the pair's contributions and returns (inside, W, (dW/dr)/r); the pairs
-/// inside are written to `nl.active` (row `i` from `start[i]`, `active_count[i]` entries)
-/// for [`pair_pass_active`], in list order, with a conditional increment.
+/// [`pair_pass`] over the pairs inside the kernel support, which it also keeps: for each row,
+/// `dist2(&pre_i, j)` gives every listed pair's squared distance and the pairs with
+/// r² < `r2max` are compacted into the row's slots of `nl.active` (a store and a conditional
+/// increment, no branch); then `pair(&pre_i, j, r², sum_i, sum_j)` adds the contributions
+/// of each kept pair and returns (W, (dW/dr)/r), stored with it for [`pair_pass_active`]
+/// (row `i` from `start[i]`, `active_count[i]` entries, in list order).
 ///
 /// **Decision (speed)**: the momentum pass then visits only the pairs inside the support:
 /// 73 % of the list in the fe_can lattice, 80 % late in the stroke (the rest is the skin),
 /// and has no distance branch. Measured with `farm-bench` (median of 6 runs in turn,
 /// new/old wall): 1.00 on fe_can's first 3,000 steps, 0.98 on 1,500 steps from the
 /// particle state of a frame at t = 2.4 ms. The results are bit-identical (the same pairs,
-/// the same order). Tried and not kept: the density pass without a distance branch (the
-/// spline's pieces blended, zero beyond the support): callgrind's branch model counted 5×
-/// fewer mispredictions, but the machine ran it 1.26× slower (more arithmetic, and its
-/// predictor already learns those branches).
-pub fn pair_pass_compact<T, I, P, F>(
+/// the same order). Each row is compacted first and then computed, rather than testing
+/// each pair's distance in the arithmetic loop: once the lattice is sheared, which listed
+/// pairs are in the skin is as good as random and that branch mispredicts. Measured with
+/// `examples/from_frame` (1 thread, 1,000 steps from fe_can's state at t = 2.2 ms): density
+/// pass 1.22–1.29 → 1.06–1.10 ms per step, bit-identical.
+/// Tried and not kept, the same way: the skin's pairs through the full arithmetic with
+/// W = ∇W = 0 and no branch (`std::hint::select_unpredictable`): 1.13× the density pass's
+/// time (a fifth more pairs at full cost; an earlier session's form of it, 1.26×); the
+/// spline's two pieces both computed and one selected, after the compaction: 1.24×.
+pub fn pair_pass_compact<T, I, P, D, F>(
     nl: &mut NeighborList,
     n: usize,
     scr: &mut PairScratch<T>,
     pre: P,
+    r2max: f64,
+    dist2: D,
     pair: F,
 ) where
     T: Accum,
     P: Fn(usize) -> I + Sync,
-    F: Fn(&I, usize, &mut T, &mut T) -> (bool, f64, f64) + Sync,
+    D: Fn(&I, usize) -> f64 + Sync,
+    F: Fn(&I, usize, f64, &mut T, &mut T) -> (f64, f64) + Sync,
 {
     blocks(nl, n, scr);
     let (start, pairs) = (&nl.start, &nl.pairs);
@@ -529,16 +539,21 @@ pub fn pair_pass_compact<T, I, P, F>(
         let base = start[lo] as usize;
         let (p0, p1) = (start[i] as usize, start[i + 1] as usize);
         let row = &mut out[p0 - base..p1 - base];
+        // Compaction: k ≤ the pairs visited before this one < row.len(); a pair outside
+        // the support is overwritten by the next one or left past the count. r² waits in w.
         let mut k = 0;
         for &j in &pairs[p0..p1] {
-            let j = j as usize;
-            let (inside, w, f) = pair(&d, j, a, &mut buf[j - lo]);
-            // k ≤ the pairs visited before this one < row.len(); a pair outside the
-            // support is overwritten by the next one or left past the count.
-            row[k] = ActivePair { w, f, j: j as u32 };
-            k += inside as usize;
+            let r2 = dist2(&d, j as usize);
+            row[k] = ActivePair { w: r2, f: 0.0, j };
+            k += (r2 < r2max) as usize;
         }
         count[i - lo] = k as u32;
+        for e in &mut row[..k] {
+            let j = e.j as usize;
+            let (w, f) = pair(&d, j, e.w, a, &mut buf[j - lo]);
+            e.w = w;
+            e.f = f;
+        }
     });
     nl.active_fresh = true;
 }
