@@ -139,3 +139,51 @@ fn stretch(correct: bool) {
     }
     assert!(checked > 20);
 }
+
+/// A valid particle thrown out of the domain stops the run at that step, and the diagnostic
+/// names the step, the particle, its body and the quantity.
+#[test]
+fn blow_up_names_step_particle_body_and_quantity() {
+    use ecap_ecs::components::Particle;
+    let mut sim = block();
+    for _ in 0..5 {
+        sim.step().expect("the free block steps cleanly");
+    }
+    let mut q = sim.world.query::<(&Particle, &mut Kinematics)>();
+    for (p, mut k) in q.iter_mut(&mut sim.world) {
+        if p.id == 7 {
+            k.x = DVec2::new(10.0, 10.0);
+            k.v = DVec2::ZERO;
+        }
+    }
+    let step = sim.clock().step;
+    let e = sim
+        .step()
+        .expect_err("a particle 10 m away must stop the run");
+    assert_eq!(e.particle, Some(7), "{e:?}");
+    assert_eq!(e.body, "block");
+    assert_eq!(e.quantity, "x");
+    assert_eq!(e.step, step + 1, "{e:?}");
+    assert!(e.message.contains("left the domain"), "{}", e.message);
+}
+
+/// A non-finite density stops the run at the next step with a named particle and quantity.
+#[test]
+fn non_finite_state_stops_the_run() {
+    use ecap_ecs::components::{Density, Particle};
+    let mut sim = block();
+    sim.step().expect("the free block steps cleanly");
+    let mut q = sim.world.query::<(&Particle, &mut Density)>();
+    for (p, mut d) in q.iter_mut(&mut sim.world) {
+        if p.id == 40 {
+            d.rho = f64::NAN;
+        }
+    }
+    let e = sim.step().expect_err("a NaN density must stop the run");
+    assert!(e.particle.is_some(), "{e:?}");
+    assert!(
+        ["x", "v", "rho", "tau"].contains(&e.quantity.as_str()),
+        "{e:?}"
+    );
+    assert!(!e.value.is_finite() || e.quantity == "rho", "{e:?}");
+}
