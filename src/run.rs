@@ -309,10 +309,12 @@ fn series_columns(sim: &Simulation) -> Vec<(String, String)> {
         ("dt".into(), "s".into()),
         ("kinetic_energy".into(), "J/m".into()),
         ("internal_energy".into(), "J/m".into()),
+        ("elastic_energy".into(), "J/m".into()),
     ];
     for b in &sim.world.resource::<Bodies>().0 {
         c.push((format!("{}_kinetic_energy", b.name), "J/m".into()));
         c.push((format!("{}_internal_energy", b.name), "J/m".into()));
+        c.push((format!("{}_elastic_energy", b.name), "J/m".into()));
         c.push((format!("{}_max_eq_strain", b.name), "1".into()));
         c.push((format!("{}_invalid", b.name), "1".into()));
     }
@@ -343,12 +345,27 @@ fn series_row(sim: &Simulation, st: &State) -> Vec<f64> {
     let nb = bodies.len();
     let mut ke = vec![0.0; nb];
     let mut ie = vec![0.0; nb];
+    let mut el = vec![0.0; nb];
     let mut mx = vec![0.0f64; nb];
     let mut inv = vec![0.0; nb];
+    // 1/(4G) and 1/(2K) per material, for the stored elastic energy.
+    let moduli: Vec<(f64, f64)> = sim
+        .world
+        .resource::<MaterialTable>()
+        .entries
+        .iter()
+        .map(|(_, m)| (0.25 / m.shear_modulus(), 0.5 / m.bulk_modulus()))
+        .collect();
     for i in 0..st.id.len() {
         let b = st.body[i] as usize;
         ke[b] += 0.5 * st.mass[i] * st.v[i].length_squared();
         ie[b] += st.mass[i] * st.e[i];
+        if st.valid[i] {
+            let (g4, k2) = moduli[st.material[i] as usize];
+            let t = &st.tau[i];
+            let tt = t[0] * t[0] + t[1] * t[1] + t[2] * t[2] + 2.0 * t[3] * t[3];
+            el[b] += st.mass[i] / st.rho[i] * (tt * g4 + st.p[i] * st.p[i] * k2);
+        }
         mx[b] = mx[b].max(st.eps_p[i]);
         if !st.valid[i] {
             inv[b] += 1.0;
@@ -360,9 +377,10 @@ fn series_row(sim: &Simulation, st: &State) -> Vec<f64> {
         clock.dt,
         ke.iter().sum(),
         ie.iter().sum(),
+        el.iter().sum(),
     ];
     for b in 0..nb {
-        row.extend([ke[b], ie[b], mx[b], inv[b]]);
+        row.extend([ke[b], ie[b], el[b], mx[b], inv[b]]);
     }
     for b in &sim.world.resource::<Boundaries>().0 {
         row.extend([b.force.x, b.force.y, b.displacement.length()]);

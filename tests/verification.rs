@@ -122,3 +122,57 @@ fn corrected_momentum_conserves_linear_momentum() {
         "Σ m a = {sum} (Σ m |a| = {scale})"
     );
 }
+
+/// The series' `elastic_energy` is the stored elastic energy: on the elastic plate
+/// (H/dx = 10) kinetic plus elastic energy stays within 10 % of the initial kinetic energy
+/// over the first 0.1 s (measured: 0.163–0.174 J/m against 0.1626 J/m; the artificial stress
+/// does some work, see README), and a quarter period in it holds most of the energy. A wrong
+/// factor in the formula (1/2G for 1/4G, or K for 1/2K) breaks both.
+#[test]
+fn plate_mechanical_energy_is_kinetic_plus_elastic() {
+    let dir = tempfile::tempdir().unwrap();
+    let ls = common::load("verification/oscillating_plate.ron", &[]);
+    let mut sim = Simulation::new(ls);
+    let rep = run(
+        &mut sim,
+        &RunOptions {
+            until: Some(0.1),
+            out: Some(dir.path().to_path_buf()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(rep.failure.is_none(), "{:?}", rep.failure);
+    let series = ecap_ecs::export::read_table(&dir.path().join("series.parquet")).unwrap();
+    let col = |name: &str| match &series.column(name).unwrap().data {
+        ecap_ecs::export::ColumnData::F64(v) => v.clone(),
+        _ => panic!("{name} is not Float64"),
+    };
+    let (t, ke, el) = (col("time"), col("kinetic_energy"), col("elastic_energy"));
+    assert_eq!(
+        col("plate_elastic_energy"),
+        el,
+        "one body: the total is the body's"
+    );
+    let e0 = ke[0];
+    assert!(e0 > 0.1, "initial kinetic energy {e0} J/m");
+    for k in 0..t.len() {
+        let e = ke[k] + el[k];
+        assert!(
+            (e - e0).abs() < 0.10 * e0,
+            "t = {} s: kinetic {} + elastic {} J/m against {e0}",
+            t[k],
+            ke[k],
+            el[k]
+        );
+    }
+    // Near the first extreme (T/4 ≈ 0.07 s) the energy is mostly elastic.
+    let k = t.iter().position(|&x| x >= 0.068).unwrap();
+    assert!(
+        el[k] > 0.8 * (ke[k] + el[k]),
+        "t = {}: elastic {} kinetic {}",
+        t[k],
+        el[k],
+        ke[k]
+    );
+}
