@@ -134,11 +134,16 @@ fn main() -> Result<()> {
     let frame = pos.get(1).filter(|f| *f != "-");
     let steps: usize = pos.get(2).map_or(Ok(1000), |s| s.parse())?;
     let mut sim = Simulation::builder(loaded).profile(true).build();
+    // On a pool worker with the other workers awake, as `ecap-ecs scene` runs the steps
+    // (`run::on_awake_pool`): stepping from outside the pool would add a thread wake-up to
+    // every parallel loop.
     let advance = |sim: &mut Simulation, k: usize| -> Result<()> {
-        for _ in 0..k {
-            sim.step().map_err(|e| anyhow!("{e}"))?;
-        }
-        Ok(())
+        ecap_ecs::run::on_awake_pool(|| {
+            for _ in 0..k {
+                sim.step().map_err(|e| anyhow!("{e}"))?;
+            }
+            Ok(())
+        })
     };
     advance(&mut sim, 20)?;
     if let Some(f) = frame {
