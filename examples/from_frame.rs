@@ -38,9 +38,7 @@ fn load_frame(sim: &mut Simulation, path: &Path) -> Result<()> {
         .parse()?;
     let column = |name: &str| {
         frame
-            .columns
-            .iter()
-            .find(|c| c.name == name)
+            .column(name)
             .map(|c| &c.data)
             .ok_or_else(|| anyhow!("{}: no column {name}", path.display()))
     };

@@ -146,6 +146,15 @@ impl Table {
         self.columns.iter().find(|c| c.name == name)
     }
 
+    /// The values of the Float64 column called `name`; `None` if there is no such column or
+    /// it holds another type.
+    pub fn f64(&self, name: &str) -> Option<&[f64]> {
+        match &self.column(name)?.data {
+            ColumnData::F64(v) => Some(v),
+            _ => None,
+        }
+    }
+
     /// Checks that all columns have the same length, column names are unique,
     /// and metadata keys are unique and not reserved.
     ///
@@ -874,10 +883,7 @@ mod tests {
     }
 
     fn f64_col(table: &Table, name: &str) -> Vec<f64> {
-        match &table.column(name).unwrap().data {
-            ColumnData::F64(v) => v.clone(),
-            other => panic!("not f64: {other:?}"),
-        }
+        table.f64(name).expect("a Float64 column").to_vec()
     }
 
     #[test]

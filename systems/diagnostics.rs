@@ -31,12 +31,12 @@ pub fn diagnostics(
     };
     // The first bad row, as the minimum over rows (a plain reduction: rayon's `find_first`
     // cost 3× as much per step when nothing is found, which is every step but the last).
-    let first = (0..kin.len())
+    let bad = (0..kin.len())
         .into_par_iter()
         .with_min_len(1024)
-        .map(|i| {
+        .filter(|&i| {
             let k = &kin[i];
-            let bad = !(k.x.is_finite()
+            !(k.x.is_finite()
                 && k.v.is_finite()
                 && den[i].rho.is_finite()
                 && st[i].tau.iter().all(|t| t.is_finite()))
@@ -46,12 +46,9 @@ pub fn diagnostics(
                         || k.x.x < domain.min.x
                         || k.x.y < domain.min.y
                         || k.x.x > domain.max.x
-                        || k.x.y > domain.max.y));
-            if bad { i } else { usize::MAX }
+                        || k.x.y > domain.max.y))
         })
-        .min()
-        .unwrap_or(usize::MAX);
-    let bad = (first != usize::MAX).then_some(first);
+        .min();
     if let Some(i) = bad {
         let k = &kin[i];
         let (quantity, value, message) = if !k.x.is_finite() {

@@ -266,15 +266,10 @@ fn profiled_run_writes_the_cost_timeline() {
     run(&mut sim, &opts).unwrap();
     let tl = ecap_ecs::export::read_table(&dir.path().join("profile.parquet")).unwrap();
     let series = ecap_ecs::export::read_table(&dir.path().join("series.parquet")).unwrap();
-    let col = |t: &ecap_ecs::export::Table, name: &str| match &t
-        .columns
-        .iter()
-        .find(|c| c.name == name)
-        .unwrap_or_else(|| panic!("no column {name}"))
-        .data
-    {
-        ColumnData::F64(v) => v.clone(),
-        other => panic!("{name}: {other:?}"),
+    let col = |t: &ecap_ecs::export::Table, name: &str| {
+        t.f64(name)
+            .unwrap_or_else(|| panic!("no Float64 column {name}"))
+            .to_vec()
     };
     assert_eq!(col(&tl, "step"), col(&series, "step"));
     for name in [

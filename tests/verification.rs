@@ -144,9 +144,11 @@ fn plate_mechanical_energy_is_kinetic_plus_elastic() {
     .unwrap();
     assert!(rep.failure.is_none(), "{:?}", rep.failure);
     let series = ecap_ecs::export::read_table(&dir.path().join("series.parquet")).unwrap();
-    let col = |name: &str| match &series.column(name).unwrap().data {
-        ecap_ecs::export::ColumnData::F64(v) => v.clone(),
-        _ => panic!("{name} is not Float64"),
+    let col = |name: &str| {
+        series
+            .f64(name)
+            .unwrap_or_else(|| panic!("no Float64 column {name}"))
+            .to_vec()
     };
     let (t, ke, el) = (col("time"), col("kinetic_energy"), col("elastic_energy"));
     assert_eq!(
