@@ -101,6 +101,33 @@ impl CubicSpline {
         }
     }
 
+    /// W, (dW/dr)/r and 1/(r² + e2) for a pair at squared distance `r2` inside the support
+    /// (0 ≤ r2 < 4h²), with one division per pair: the outer piece's 1/r and 1/(r² + e2)
+    /// both come from 1/(r(r² + e2)). The density pass's diffusion term needs the second.
+    /// The values differ from [`Self::w_and_f`]'s and a division's in the last bits only.
+    #[inline(always)]
+    pub fn w_f_and_inv(&self, r2: f64, e2: f64) -> (f64, f64, f64) {
+        let r = r2.sqrt();
+        let q = r * self.inv_h;
+        let s = self.sigma * self.inv_h;
+        let d = r2 + e2;
+        if q < 1.0 {
+            (
+                self.sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q),
+                s * (-3.0 + 2.25 * q) * self.inv_h,
+                1.0 / d,
+            )
+        } else {
+            let inv = 1.0 / (r * d);
+            let t = 2.0 - q;
+            (
+                self.sigma * 0.25 * t * t * t,
+                -s * 0.75 * t * t * (d * inv),
+                r * inv,
+            )
+        }
+    }
+
     /// Squared support radius 4h².
     #[inline(always)]
     pub fn support2(&self) -> f64 {

@@ -197,12 +197,29 @@ impl JohnsonCook {
     /// clamped at ≥ 1 (decision: slow rates never weaken). `eps_p` below 0 is taken as 0 and
     /// `damage` is clamped to [0, 1]; `t` is the temperature, K.
     pub fn yield_stress(&self, eps_p: f64, strain_rate: f64, damage: f64, t: f64) -> f64 {
+        self.yield_stress_at(eps_p, strain_rate, damage, self.thermal_factor(t))
+    }
+
+    /// The thermal factor 1 − T*ᵐ of (9) at temperature `t`, K.
+    pub fn thermal_factor(&self, t: f64) -> f64 {
+        1.0 - self.homologous_temperature(t).powf(self.m)
+    }
+
+    /// [`Self::yield_stress`] with the thermal factor 1 − T*ᵐ given ([`Self::thermal_factor`]):
+    /// the constitutive system computes it once per material, since the scenes' temperature
+    /// is fixed. The rate factor's logarithm is skipped where its argument is clamped to 1
+    /// (ln 1 = 0: the same value).
+    #[inline]
+    pub fn yield_stress_at(&self, eps_p: f64, strain_rate: f64, damage: f64, thermal: f64) -> f64 {
         let d = damage.clamp(0.0, 1.0);
         let intact = 1.0 - d;
         let hardening = self.a + self.b * intact * eps_p.max(0.0).powf(self.n);
-        let ratio = (intact * strain_rate / self.ref_strain_rate).max(1.0);
-        let rate = 1.0 + self.c * ratio.ln();
-        let thermal = 1.0 - self.homologous_temperature(t).powf(self.m);
+        let ratio = intact * strain_rate / self.ref_strain_rate;
+        let rate = if ratio > 1.0 {
+            1.0 + self.c * ratio.ln()
+        } else {
+            1.0
+        };
         intact * hardening * rate * thermal
     }
 }
@@ -230,7 +247,12 @@ impl DamageLaw {
     pub fn fracture_strain(&self, eta: f64, strain_rate_ratio: f64, t_star: f64) -> f64 {
         let x = self.law_triaxiality(eta);
         let stress = self.d1 + self.d2 * (self.d3 * x).exp();
-        let rate = 1.0 + self.d4 * strain_rate_ratio.max(1.0).ln();
+        // ln 1 = 0: the logarithm is skipped where the ratio is clamped (the same value).
+        let rate = if strain_rate_ratio > 1.0 {
+            1.0 + self.d4 * strain_rate_ratio.ln()
+        } else {
+            1.0
+        };
         let thermal = 1.0 + self.d5 * t_star;
         let eps_f = stress * rate * thermal;
         match self.min_fracture_strain {

@@ -25,6 +25,14 @@
 //! dt·ρ̇/ρ (≈ 1e-5 in the ECAP scenes) in each weight, first order in dt like the scheme.
 //! With the correction on, the strain-rate system keeps its own pass with ρⁿ.
 //!
+//! **Decision (speed)**: with the diffusion term, its 1/(r² + 0.01h²) and the kernel's 1/r
+//! come from one division per pair ([`crate::kernel::CubicSpline::w_f_and_inv`]), the values
+//! equal to the two divisions' up to the last bits. Measured in one process, old and new
+//! form alternating every 50 steps on the same state (20 blocks each, fe_can from t = 2.2 ms
+//! and t = 0.9 ms, 2 threads, median block): density pass 0.94× and 0.99× the time. Both
+//! pieces of the spline computed and one selected, with that one division, was slower
+//! (1.07×).
+//!
 //! References: J.J. Monaghan, Rep. Prog. Phys. 68 (2005) 1703, eq. (2.19); the paper's
 //! eqs. (4), (5).
 
@@ -117,7 +125,12 @@ fn sums<const DIFF: bool, const GRAD: bool>(
         |ri, j, r2, ai, aj| {
             let rj = &rec[j];
             let xij = ri.x - rj.x;
-            let (w, f) = k.w_and_f(r2);
+            let (w, f, inv_d) = if DIFF {
+                k.w_f_and_inv(r2, eps2)
+            } else {
+                let (w, f) = k.w_and_f(r2);
+                (w, f, 0.0)
+            };
             let g = xij * f;
             let vij = ri.v - rj.v;
             let vg = vij.dot(g);
@@ -133,7 +146,7 @@ fn sums<const DIFF: bool, const GRAD: bool>(
             if DIFF {
                 // Vⱼ ψᵢⱼ·∇ᵢW = 2 Vⱼ (ρⱼ − ρᵢ) xⱼᵢ·∇ᵢW/(r² + 0.01h²); for j the same with
                 // i ↔ j, which flips the sign of (ρⱼ − ρᵢ) only.
-                let t = -2.0 * (rj.rho - ri.rho) * xij.dot(g) / (r2 + eps2);
+                let t = -2.0 * (rj.rho - ri.rho) * xij.dot(g) * inv_d;
                 ai[1] += rj.vol * t;
                 aj[1] -= ri.vol * t;
             }

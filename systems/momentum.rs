@@ -61,11 +61,18 @@ use rayon::prelude::*;
 /// the particle state of fe_can at t = 2.2 ms): momentum pass 1.00–1.08 → 0.80–0.85 ms per
 /// step; from t = 0.6 ms 1.22–1.24 → 1.02–1.14 ms; in the first steps of the stroke, where
 /// the billet is compressed and the branch predictable, 0.94–0.99 → 1.07–1.14 ms.
+///
+/// **Decision (speed)**: one division, Π = hvₓ(βhvₓ − αc̄d)/(d²ρ̄) with vₓ = vᵢⱼ·xᵢⱼ and
+/// d = r² + 0.01h², the same expression as (−αc̄μ + βμ²)/ρ̄ with μ = hvₓ/d, which takes two;
+/// the values differ in the last bits only. Measured in one process, the old and new form
+/// alternating every 50 steps on the same evolving state (20 blocks each, fe_can from
+/// t = 2.2 ms, 2 threads; the median block): momentum pass 0.88–0.92× the time.
 #[inline(always)]
 pub fn viscosity(vij: DVec2, xij: DVec2, h: f64, c: f64, rho: f64, alpha: f64, beta: f64) -> f64 {
     let vx = vij.dot(xij);
-    let mu = h * vx / (xij.length_squared() + 0.01 * h * h);
-    let pv = (-alpha * c * mu + beta * mu * mu) / rho;
+    let d = xij.length_squared() + 0.01 * h * h;
+    let hv = h * vx;
+    let pv = hv * (beta * hv - alpha * c * d) / (d * d * rho);
     std::hint::select_unpredictable(vx < 0.0, pv, 0.0)
 }
 
