@@ -11,6 +11,15 @@
 //! rebuilt; after 20 more steps, `STEPS` steps (default 1,000) are timed system by system,
 //! then 50 forced list builds.
 //!
+//! **A/B in one process** (`--ab PATH=VALUE`, repeatable, with `--block N`, default 50): a
+//! second world is built with these scene values on top of the `--set` ones and loaded
+//! from the same frame; the two are stepped in alternating blocks of N steps (A, B, A, …)
+//! and the median block of each system is printed for both, with the ratio B/A. Both
+//! variants then see the same load on this shared machine, which a comparison of two runs
+//! made minutes apart does not give. Example, the list skin:
+//! `... from_frame -- fe_can.ron FRAME 2000 --set numerics.damage_coupling=Uncoupled --ab
+//! numerics.skin_over_dx=0.5`.
+//!
 //! **Approximate restart**: a frame does not hold the stress and density rates, the
 //! artificial stress or the debris contact distances, so the first steps after loading are
 //! a small transient; with coupled damage it can fail a cascade of particles. For timing
@@ -105,15 +114,26 @@ fn main() -> Result<()> {
     let mut args = std::env::args().skip(1);
     let mut pos = Vec::new();
     let mut sets = Vec::new();
+    let mut ab_sets = Vec::new();
+    let mut block = 50usize;
     while let Some(a) = args.next() {
-        if a == "--set" {
-            let kv = args
-                .next()
-                .ok_or_else(|| anyhow!("--set needs PATH=VALUE"))?;
+        if a == "--set" || a == "--ab" {
+            let kv = args.next().ok_or_else(|| anyhow!("{a} needs PATH=VALUE"))?;
             let (k, v) = kv
                 .split_once('=')
-                .ok_or_else(|| anyhow!("--set {kv}: expected PATH=VALUE"))?;
-            sets.push((k.to_string(), v.to_string()));
+                .ok_or_else(|| anyhow!("{a} {kv}: expected PATH=VALUE"))?;
+            let to = if a == "--set" {
+                &mut sets
+            } else {
+                &mut ab_sets
+            };
+            to.push((k.to_string(), v.to_string()));
+        } else if a == "--block" {
+            let b = args.next().ok_or_else(|| anyhow!("--block needs N"))?;
+            block = b.parse().with_context(|| format!("--block {b}"))?;
+            if block == 0 {
+                bail!("--block 0: a block must have at least one step");
+            }
         } else {
             pos.push(a);
         }
@@ -132,6 +152,13 @@ fn main() -> Result<()> {
     let frame = pos.get(1).filter(|f| *f != "-");
     let steps: usize = pos.get(2).map_or(Ok(1000), |s| s.parse())?;
     let mut sim = Simulation::builder(loaded).profile(true).build();
+    let mut sim_b = if ab_sets.is_empty() {
+        None
+    } else {
+        let all: Vec<_> = sets.iter().chain(&ab_sets).cloned().collect();
+        let lb = ecap_ecs::scene::load_str(&text, &file, &all)?;
+        Some(Simulation::builder(lb).profile(true).build())
+    };
     // On a pool worker with the other workers awake, as `ecap-ecs scene` runs the steps
     // (`run::on_awake_pool`): stepping from outside the pool would add a thread wake-up to
     // every parallel loop.
@@ -147,6 +174,14 @@ fn main() -> Result<()> {
     if let Some(f) = frame {
         load_frame(&mut sim, Path::new(f))?;
         advance(&mut sim, 20)?;
+    }
+    if let Some(sb) = sim_b.as_mut() {
+        advance(sb, 20)?;
+        if let Some(f) = frame {
+            load_frame(sb, Path::new(f))?;
+            advance(sb, 20)?;
+        }
+        return ab(&mut sim, sb, steps, block, &ab_sets, &advance);
     }
     let before = sim.world.resource::<SystemTimes>().seconds.clone();
     let builds = sim.world.resource::<NeighborList>().rebuilds;
@@ -180,5 +215,55 @@ fn main() -> Result<()> {
         "  a forced list build: {:.3} ms",
         start.elapsed().as_secs_f64() / builds as f64 * 1e3
     );
+    Ok(())
+}
+
+/// The A/B mode of `--ab`: `a` and `b` stepped in alternating blocks of `block` steps, then
+/// the median block per system (ms per step) of each, and b/a.
+fn ab(
+    a: &mut Simulation,
+    b: &mut Simulation,
+    steps: usize,
+    block: usize,
+    ab_sets: &[(String, String)],
+    advance: &dyn Fn(&mut Simulation, usize) -> Result<()>,
+) -> Result<()> {
+    let names = a.world.resource::<SystemTimes>().names.clone();
+    if b.world.resource::<SystemTimes>().names != names {
+        bail!("--ab changes the schedule ({names:?} against B's); compare the whole step only");
+    }
+    // Per variant: per block, [whole step, system 0, system 1, …] in ms per step.
+    let mut rows: [Vec<Vec<f64>>; 2] = [Vec::new(), Vec::new()];
+    let pairs = (steps / block / 2).max(1);
+    for _ in 0..pairs {
+        for (v, sim) in [&mut *a, &mut *b].into_iter().enumerate() {
+            let before = sim.world.resource::<SystemTimes>().seconds.clone();
+            let t0 = Instant::now();
+            advance(sim, block)?;
+            let mut r = vec![t0.elapsed().as_secs_f64()];
+            let after = &sim.world.resource::<SystemTimes>().seconds;
+            r.extend(after.iter().zip(&before).map(|(x, y)| x - y));
+            rows[v].push(r.iter().map(|s| s / block as f64 * 1e3).collect());
+        }
+    }
+    let median = |v: usize, k: usize| {
+        let mut c: Vec<f64> = rows[v].iter().map(|r| r[k]).collect();
+        c.sort_by(f64::total_cmp);
+        c[c.len() / 2]
+    };
+    let label: Vec<String> = ab_sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    println!(
+        "A/B: {pairs} blocks of {block} steps each, from t = {:.4e} s; B = A with {}",
+        a.clock().t,
+        label.join(", ")
+    );
+    println!("  {:<16} {:>9} {:>9} {:>7}", "ms per step", "A", "B", "B/A");
+    for (k, name) in std::iter::once("whole step")
+        .chain(names.iter().map(|s| &**s))
+        .enumerate()
+    {
+        let (x, y) = (median(0, k), median(1, k));
+        println!("  {name:<16} {x:9.4} {y:9.4} {:7.3}", y / x);
+    }
     Ok(())
 }

@@ -16,7 +16,11 @@ pub fn move_boundaries(
     clock: Res<SimClock>,
 ) {
     let t = clock.t + clock.dt;
+    // A boundary at rest that has not moved (a fixed wall) keeps its particles as they are:
+    // the die's thousands of wall particles are then read, not rewritten, every step.
+    let mut moved = Vec::with_capacity(bounds.0.len());
     for b in bounds.0.iter_mut() {
+        let (d0, v0) = (b.displacement, b.velocity);
         match &b.motion {
             Some(m) => {
                 b.displacement = m.dir * m.program.displacement(t);
@@ -24,8 +28,12 @@ pub fn move_boundaries(
             }
             None => b.displacement += b.velocity * clock.dt,
         }
+        moved.push(b.displacement != d0 || b.velocity != v0);
     }
     for mut p in q.iter_mut() {
+        if !moved[p.boundary as usize] {
+            continue;
+        }
         let info = &bounds.0[p.boundary as usize];
         p.x = p.x0 + info.displacement;
         p.v = info.velocity;

@@ -27,12 +27,13 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
 
-/// Uniform grid over a set of points.
+/// Uniform grid over a set of points, searched `span` cells to each side of a point's cell.
 struct Grid {
     origin: DVec2,
     inv_cell: f64,
     nx: usize,
     ny: usize,
+    span: usize,
     /// Start of each cell in `order` (len nx·ny + 1).
     start: Vec<u32>,
     /// Point indices sorted by cell.
@@ -40,7 +41,10 @@ struct Grid {
 }
 
 impl Grid {
-    fn new(points: &[DVec2], lo: DVec2, hi: DVec2, cell: f64) -> Self {
+    /// A grid of cells of size `radius / span`, so that every point within `radius` of a point
+    /// lies in the (2 span + 1)² block of cells around it.
+    fn new(points: &[DVec2], lo: DVec2, hi: DVec2, radius: f64, span: usize) -> Self {
+        let cell = radius / span as f64;
         let nx = (((hi.x - lo.x) / cell).floor() as usize + 1).max(1);
         let ny = (((hi.y - lo.y) / cell).floor() as usize + 1).max(1);
         let inv_cell = 1.0 / cell;
@@ -49,6 +53,7 @@ impl Grid {
             inv_cell,
             nx,
             ny,
+            span,
             start: vec![0; nx * ny + 1],
             order: vec![0; points.len()],
         };
@@ -80,28 +85,33 @@ impl Grid {
         cy * self.nx + cx
     }
 
-    /// Calls `f` for every point in the 3×3 block of cells around `p`.
+    /// Calls `f` for every point in the block of cells around `p`.
     #[inline(always)]
     fn for_near(&self, p: DVec2, mut f: impl FnMut(usize)) {
         self.for_near_slots(p, |s| f(self.order[s] as usize));
     }
 
-    /// Calls `f` with the slot (position in `order`) of every point in the 3×3 block of
-    /// cells around `p`, in the order of [`for_near`](Self::for_near): three runs of
-    /// consecutive slots.
+    /// Calls `f` with the slot (position in `order`) of every point in the block of
+    /// (2 span + 1)² cells around `p`, in the order of [`for_near`](Self::for_near): one run
+    /// of consecutive slots per row of cells.
     #[inline(always)]
     fn for_near_slots(&self, p: DVec2, mut f: impl FnMut(usize)) {
         let (cx, cy) = self.coords(p);
-        for y in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
+        let k = self.span;
+        for y in cy.saturating_sub(k)..=(cy + k).min(self.ny - 1) {
             let row = y * self.nx;
-            let a = self.start[row + cx.saturating_sub(1)] as usize;
-            let b = self.start[row + (cx + 1).min(self.nx - 1) + 1] as usize;
+            let a = self.start[row + cx.saturating_sub(k)] as usize;
+            let b = self.start[row + (cx + k).min(self.nx - 1) + 1] as usize;
             for s in a..b {
                 f(s);
             }
         }
     }
 }
+
+/// Cells searched to each side of a particle's cell in the list build; the cell is the list
+/// radius divided by this.
+const SPAN: usize = 2;
 
 /// Largest grid the search accepts; a larger one means particles have flown far apart, which
 /// the diagnostics report first.
@@ -199,13 +209,19 @@ fn rebuild(
     let n = kin.len();
     let x: Vec<DVec2> = kin.iter().map(|k| k.x).collect();
     let (lo, hi) = bounds(&x, bx);
-    let mut cell = radius;
+    // Cells of half the list radius, searched two to each side: 25 cells of (r/2)² hold
+    // 25/36 of the candidates of 9 cells of r² (see the module doc).
+    let mut search = radius;
+    let span = SPAN;
     // Guard against a grid too large to allocate (far-flung particles).
-    while ((hi.x - lo.x) / cell + 1.0) * ((hi.y - lo.y) / cell + 1.0) > MAX_CELLS as f64 {
-        cell *= 2.0;
+    while ((hi.x - lo.x) * span as f64 / search + 1.0)
+        * ((hi.y - lo.y) * span as f64 / search + 1.0)
+        > MAX_CELLS as f64
+    {
+        search *= 2.0;
     }
-    let grid = Grid::new(&x, lo, hi, cell);
-    let bgrid = Grid::new(bx, lo, hi, cell);
+    let grid = Grid::new(&x, lo, hi, search, span);
+    let bgrid = Grid::new(bx, lo, hi, search, span);
     let r2 = radius * radius;
 
     // What the tests read of a candidate, copied in cell order: the candidates of a particle
@@ -639,19 +655,21 @@ mod tests {
             })
             .collect();
         let (lo, hi) = bounds(&pts, &[]);
-        let g = Grid::new(&pts, lo, hi, 0.31);
-        for (i, p) in pts.iter().enumerate() {
-            let mut found = vec![];
-            g.for_near(*p, |j| {
-                if (pts[j] - *p).length() < 0.31 {
-                    found.push(j)
-                }
-            });
-            let brute: Vec<usize> = (0..pts.len())
-                .filter(|&j| (pts[j] - *p).length() < 0.31)
-                .collect();
-            found.sort();
-            assert_eq!(found, brute, "point {i}");
+        for span in [1, 2, 3] {
+            let g = Grid::new(&pts, lo, hi, 0.31, span);
+            for (i, p) in pts.iter().enumerate() {
+                let mut found = vec![];
+                g.for_near(*p, |j| {
+                    if (pts[j] - *p).length() < 0.31 {
+                        found.push(j)
+                    }
+                });
+                let brute: Vec<usize> = (0..pts.len())
+                    .filter(|&j| (pts[j] - *p).length() < 0.31)
+                    .collect();
+                found.sort();
+                assert_eq!(found, brute, "point {i}, span {span}");
+            }
         }
     }
 }
