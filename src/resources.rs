@@ -172,6 +172,8 @@ pub struct NeighborList {
     pub bcount: Vec<u32>,
     /// Boundary neighbour indices.
     pub bidx: Vec<u32>,
+    /// The list build's per-chunk buffers, kept across builds.
+    pub build_chunks: Vec<crate::systems::neighbors::ChunkLists>,
     /// Boundary positions at the last rebuild.
     pub bx_build: Vec<DVec2>,
     /// Start of each particle's row in `didx` (len n + 1).

@@ -251,27 +251,56 @@ fn rebuild(
         c.j as usize != i && !(dmg[i].valid && c.valid) && (x[i] - c.x).length_squared() < rd2
     };
     let any_invalid = dmg.iter().any(|d| !d.valid);
-    // Pass 1: counts (SPH, cross-body, boundary, repulsion) to size the lists.
-    let counts: Vec<[u32; 4]> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let mut c = [0u32; 4];
+    // One pass over the candidates: each fixed chunk of rows fills its own lists (SPH half
+    // list, repulsion candidates, other bodies, boundary particles) with its rows' lengths;
+    // then the chunks are copied into place. The lists are those of a count-then-fill build,
+    // in the same order, with each candidate tested once instead of twice.
+    let mut parts = std::mem::take(&mut nl.build_chunks);
+    parts.resize_with(n.div_ceil(BUILD_CHUNK), ChunkLists::default);
+    parts.par_iter_mut().enumerate().for_each(|(c, out)| {
+        out.clear();
+        for i in c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n) {
+            let mut k = [0u32; 4];
+            let mut reach = i as u32;
             let bi = part[i].body;
             if dmg[i].valid {
                 grid.for_near_slots(x[i], |s| {
                     let cand = &slots[s];
-                    c[0] += same(i, bi, cand) as u32;
-                    c[1] += other(i, bi, cand) as u32;
-                    c[3] += (any_invalid && debris(i, cand)) as u32;
+                    if same(i, bi, cand) {
+                        out.lists[0].push(cand.j);
+                        k[0] += 1;
+                        reach = reach.max(cand.j);
+                    } else if other(i, bi, cand) {
+                        out.lists[1].push(cand.j);
+                        k[1] += 1;
+                    }
+                    if any_invalid && debris(i, cand) {
+                        out.lists[3].push(cand.j);
+                        k[3] += 1;
+                    }
                 });
             } else {
-                grid.for_near_slots(x[i], |s| c[3] += debris(i, &slots[s]) as u32);
+                grid.for_near_slots(x[i], |s| {
+                    let cand = &slots[s];
+                    if debris(i, cand) {
+                        out.lists[3].push(cand.j);
+                        k[3] += 1;
+                    }
+                });
             }
             bgrid.for_near(x[i], |b| {
-                c[2] += ((x[i] - bx[b]).length_squared() < r2) as u32;
+                if (x[i] - bx[b]).length_squared() < r2 {
+                    out.lists[2].push(b as u32);
+                    k[2] += 1;
+                }
             });
-            c
-        })
+            out.counts.push(k);
+            out.reach.push(reach);
+        }
+    });
+    let counts: Vec<[u32; 4]> = parts
+        .iter()
+        .flat_map(|p| p.counts.iter().copied())
         .collect();
     let max = |k: usize| counts.iter().map(|c| c[k]).max().unwrap_or(0) as usize;
     let (cstride, bstride) = (max(1), max(2));
@@ -289,59 +318,71 @@ fn rebuild(
     // At least one slot per particle, so that the chunked loops below see every particle.
     nl.cidx.resize(n * cstride.max(1), 0);
     nl.bidx.resize(n * bstride.max(1), 0);
-
-    // Pass 2: fill. The half list is cut into per-particle rows first.
-    let rows = split_rows(&mut nl.pairs, &counts, 0);
-    let drows = split_rows(&mut nl.didx, &counts, 3);
-    nl.reach.resize(n, 0);
-    rows.into_par_iter()
-        .zip(drows)
-        .zip(nl.reach.par_iter_mut())
-        .zip(nl.cidx.par_chunks_mut(cstride.max(1)))
-        .zip(nl.bidx.par_chunks_mut(bstride.max(1)))
-        .enumerate()
-        .for_each(|(i, ((((row, drow), reach), crow), brow))| {
-            *reach = i as u32;
-            let mut cd = 0;
-            let bi = part[i].body;
-            if dmg[i].valid {
-                let (mut c, mut cc) = (0, 0);
-                grid.for_near_slots(x[i], |s| {
-                    let cand = &slots[s];
-                    if same(i, bi, cand) {
-                        row[c] = cand.j;
-                        c += 1;
-                        *reach = (*reach).max(cand.j);
-                    } else if other(i, bi, cand) {
-                        crow[cc] = cand.j;
-                        cc += 1;
-                    }
-                    if any_invalid && debris(i, cand) {
-                        drow[cd] = cand.j;
-                        cd += 1;
-                    }
-                });
-            } else {
-                grid.for_near_slots(x[i], |s| {
-                    let cand = &slots[s];
-                    if debris(i, cand) {
-                        drow[cd] = cand.j;
-                        cd += 1;
-                    }
-                });
+    nl.reach.clear();
+    nl.reach
+        .extend(parts.iter().flat_map(|p| p.reach.iter().copied()));
+    // Copy the chunks into place: the compressed lists by their row starts, the strided ones
+    // row by row.
+    {
+        let (start, dstart) = (&nl.start, &nl.dstart);
+        let mut pairs_rest = &mut nl.pairs[..];
+        let mut didx_rest = &mut nl.didx[..];
+        let mut cidx_rest = &mut nl.cidx[..];
+        let mut bidx_rest = &mut nl.bidx[..];
+        let mut jobs = Vec::with_capacity(parts.len());
+        for (c, p) in parts.iter().enumerate() {
+            let (lo, hi) = (c * BUILD_CHUNK, ((c + 1) * BUILD_CHUNK).min(n));
+            let (a, r) = pairs_rest.split_at_mut((start[hi] - start[lo]) as usize);
+            pairs_rest = r;
+            let (d, r) = didx_rest.split_at_mut((dstart[hi] - dstart[lo]) as usize);
+            didx_rest = r;
+            let (cc, r) = cidx_rest.split_at_mut((hi - lo) * cstride);
+            cidx_rest = r;
+            let (bb, r) = bidx_rest.split_at_mut((hi - lo) * bstride);
+            bidx_rest = r;
+            jobs.push((p, a, d, cc, bb));
+        }
+        jobs.into_par_iter().for_each(|(p, a, d, cc, bb)| {
+            a.copy_from_slice(&p.lists[0]);
+            d.copy_from_slice(&p.lists[3]);
+            let (mut oc, mut ob) = (0, 0);
+            for (r, k) in p.counts.iter().enumerate() {
+                let (kc, kb) = (k[1] as usize, k[2] as usize);
+                cc[r * cstride..r * cstride + kc].copy_from_slice(&p.lists[1][oc..oc + kc]);
+                bb[r * bstride..r * bstride + kb].copy_from_slice(&p.lists[2][ob..ob + kb]);
+                oc += kc;
+                ob += kb;
             }
-            let mut cb = 0;
-            bgrid.for_near(x[i], |b| {
-                if (x[i] - bx[b]).length_squared() < r2 {
-                    brow[cb] = b as u32;
-                    cb += 1;
-                }
-            });
         });
+    }
+    nl.build_chunks = parts;
     nl.x_build = x;
     nl.bx_build = bx.to_vec();
     nl.rebuilds += 1;
     nl.dirty = false;
+}
+
+/// Rows per chunk of the list build (fixed, so the lists do not depend on the thread count).
+const BUILD_CHUNK: usize = 256;
+
+/// One chunk's lists of a build: per list kind (SPH half list, other bodies, boundary
+/// particles, repulsion candidates, the order of [`NeighborList`]'s count columns) the rows'
+/// entries one after the other, each row's counts and reach. Kept across builds.
+#[derive(Clone, Debug, Default)]
+pub struct ChunkLists {
+    lists: [Vec<u32>; 4],
+    counts: Vec<[u32; 4]>,
+    reach: Vec<u32>,
+}
+
+impl ChunkLists {
+    fn clear(&mut self) {
+        for l in &mut self.lists {
+            l.clear();
+        }
+        self.counts.clear();
+        self.reach.clear();
+    }
 }
 
 /// Row starts (`start`, len n + 1) and a zeroed index buffer (`idx`) of a compressed-row list
@@ -355,18 +396,6 @@ fn compressed_rows(counts: &[[u32; 4]], k: usize, start: &mut Vec<u32>, idx: &mu
         start.push(total);
     }
     idx.resize(total as usize, 0);
-}
-
-/// `idx` cut into the rows of lengths `counts[i][k]`.
-fn split_rows<'a>(idx: &'a mut [u32], counts: &[[u32; 4]], k: usize) -> Vec<&'a mut [u32]> {
-    let mut rows = Vec::with_capacity(counts.len());
-    let mut rest = idx;
-    for c in counts {
-        let (row, r) = rest.split_at_mut(c[k] as usize);
-        rows.push(row);
-        rest = r;
-    }
-    rows
 }
 
 /// What a particle brings to the density and strain-rate pair sums, packed in one cache line
