@@ -1,5 +1,15 @@
-//! Neighbour search: a cell list (cell size = list radius 2h + skin) builds Verlet lists that
-//! are kept across steps until some particle has moved more than half the skin.
+//! Neighbour search: a cell list builds Verlet lists (radius 2h + skin) that are kept across
+//! steps until some particle has moved more than half the skin.
+//!
+//! **Decision (speed)**: the cells are half the list radius and searched two to each side
+//! (25 cells of (r/2)² cover 25/36 of the area of 9 cells of r², so 30 % fewer candidates
+//! are tested), and a build tests each candidate once: every fixed chunk of
+//! `BUILD_CHUNK` (256) rows fills its own lists, which are then copied into place (before, a
+//! counting pass and a filling pass tested every candidate twice). The lists are the same
+//! entries in the same order as the two-pass build's (fe_can at dx = 0.5 mm, 20,000 steps,
+//! 158 builds, 50 failed particles: series and frames equal to the bit). A forced build from
+//! fe_can's state at t = 2.2 ms (`examples/from_frame`, 2 threads, six runs in turn): 7.0–8.7
+//! ms → 4.4–5.3 ms.
 //!
 //! Same-body pairs are listed once (`j > i`), and the pair passes (density, strain rate,
 //! momentum) are symmetric: [`pair_pass`] visits each pair once, adds its contribution to
