@@ -134,10 +134,10 @@ pub fn constitutive(
         .entries
         .iter()
         .map(|(_, spec)| match &spec.plasticity {
-            Plasticity::JohnsonCook(jc) => (
-                jc.yield_stress(0.0, 0.0, 0.0, spec.temperature),
-                jc.thermal_factor(spec.temperature),
-            ),
+            Plasticity::JohnsonCook(jc) => {
+                let th = jc.thermal_factor(spec.temperature);
+                (jc.yield_stress_at(0.0, 0.0, 0.0, th), th)
+            }
             Plasticity::Elastic => (f64::INFINITY, 1.0),
         })
         .unzip();
