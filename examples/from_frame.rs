@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! cargo run --profile dist --example from_frame -- SCENE [FRAME.parquet|-] [STEPS] [--set PATH=VALUE]...
+//!     [--ab PATH=VALUE]... [--ab-threads N] [--block N]
 //! ```
 //!
 //! The scene is built as usual and stepped 20 times; then, with a frame, every particle takes
@@ -18,7 +19,9 @@
 //! variants then see the same load on this shared machine, which a comparison of two runs
 //! made minutes apart does not give. Example, the list skin:
 //! `... from_frame -- fe_can.ron FRAME 2000 --set numerics.damage_coupling=Uncoupled --ab
-//! numerics.skin_over_dx=0.5`.
+//! numerics.skin_over_dx=0.5`. With `--ab-threads N`, B is stepped on a rayon pool of N
+//! threads of its own (A on the global pool, `RAYON_NUM_THREADS`): thread scaling per system,
+//! measured in one process; `--ab` values may be given too, or none.
 //!
 //! **Approximate restart**: a frame does not hold the stress and density rates, the
 //! artificial stress or the debris contact distances, so the first steps after loading are
@@ -116,6 +119,7 @@ fn main() -> Result<()> {
     let mut sets = Vec::new();
     let mut ab_sets = Vec::new();
     let mut block = 50usize;
+    let mut ab_threads: Option<usize> = None;
     while let Some(a) = args.next() {
         if a == "--set" || a == "--ab" {
             let kv = args.next().ok_or_else(|| anyhow!("{a} needs PATH=VALUE"))?;
@@ -128,6 +132,13 @@ fn main() -> Result<()> {
                 &mut ab_sets
             };
             to.push((k.to_string(), v.to_string()));
+        } else if a == "--ab-threads" {
+            let b = args.next().ok_or_else(|| anyhow!("--ab-threads needs N"))?;
+            let n: usize = b.parse().with_context(|| format!("--ab-threads {b}"))?;
+            if n == 0 {
+                bail!("--ab-threads 0: a pool needs at least one thread");
+            }
+            ab_threads = Some(n);
         } else if a == "--block" {
             let b = args.next().ok_or_else(|| anyhow!("--block needs N"))?;
             block = b.parse().with_context(|| format!("--block {b}"))?;
@@ -152,7 +163,7 @@ fn main() -> Result<()> {
     let frame = pos.get(1).filter(|f| *f != "-");
     let steps: usize = pos.get(2).map_or(Ok(1000), |s| s.parse())?;
     let mut sim = Simulation::builder(loaded).profile(true).build();
-    let mut sim_b = if ab_sets.is_empty() {
+    let mut sim_b = if ab_sets.is_empty() && ab_threads.is_none() {
         None
     } else {
         let all: Vec<_> = sets.iter().chain(&ab_sets).cloned().collect();
@@ -176,12 +187,26 @@ fn main() -> Result<()> {
         advance(&mut sim, 20)?;
     }
     if let Some(sb) = sim_b.as_mut() {
-        advance(sb, 20)?;
+        // B on a pool of its own with `--ab-threads`: thread scaling measured in one process.
+        let pool_b = ab_threads
+            .map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build())
+            .transpose()?;
+        let advance_b = |sim: &mut Simulation, k: usize| -> Result<()> {
+            match &pool_b {
+                Some(p) => p.install(|| advance(sim, k)),
+                None => advance(sim, k),
+            }
+        };
+        advance_b(sb, 20)?;
         if let Some(f) = frame {
             load_frame(sb, Path::new(f))?;
-            advance(sb, 20)?;
+            advance_b(sb, 20)?;
         }
-        return ab(&mut sim, sb, steps, block, &ab_sets, &advance);
+        let mut label: Vec<String> = ab_sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        if let Some(n) = ab_threads {
+            label.push(format!("{n} threads (A: {})", rayon::current_num_threads()));
+        }
+        return ab(&mut sim, sb, steps, block, &label, &advance, &advance_b);
     }
     let before = sim.world.resource::<SystemTimes>().seconds.clone();
     let builds = sim.world.resource::<NeighborList>().rebuilds;
@@ -225,8 +250,9 @@ fn ab(
     b: &mut Simulation,
     steps: usize,
     block: usize,
-    ab_sets: &[(String, String)],
+    label: &[String],
     advance: &dyn Fn(&mut Simulation, usize) -> Result<()>,
+    advance_b: &dyn Fn(&mut Simulation, usize) -> Result<()>,
 ) -> Result<()> {
     let names = a.world.resource::<SystemTimes>().names.clone();
     if b.world.resource::<SystemTimes>().names != names {
@@ -239,7 +265,11 @@ fn ab(
         for (v, sim) in [&mut *a, &mut *b].into_iter().enumerate() {
             let before = sim.world.resource::<SystemTimes>().seconds.clone();
             let t0 = Instant::now();
-            advance(sim, block)?;
+            if v == 0 {
+                advance(sim, block)?;
+            } else {
+                advance_b(sim, block)?;
+            }
             let mut r = vec![t0.elapsed().as_secs_f64()];
             let after = &sim.world.resource::<SystemTimes>().seconds;
             r.extend(after.iter().zip(&before).map(|(x, y)| x - y));
@@ -251,7 +281,6 @@ fn ab(
         c.sort_by(f64::total_cmp);
         c[c.len() / 2]
     };
-    let label: Vec<String> = ab_sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
     println!(
         "A/B: {pairs} blocks of {block} steps each, from t = {:.4e} s; B = A with {}",
         a.clock().t,
