@@ -165,6 +165,27 @@ fn reduced_resolution_ecap_run_completes() {
     );
 }
 
+/// The Segal bar at the paper's resolution (dx = 0.25 mm, 8,000 particles, the whole
+/// 40 mm stroke): the mean of the nine probes in the steady zone within 5 % of 2/√3. Tenth
+/// session: 1.103 (−4.5 %), 511 s on 2 threads. Long, so not in the default run:
+/// `cargo test --release -- --ignored segal_steady_strain_within_5_percent`.
+#[test]
+#[ignore = "long: about 10 minutes on 2 threads"]
+fn segal_steady_strain_within_5_percent() {
+    let ls = common::load("verification/segal.ron", &[]);
+    let mut sim = Simulation::new(ls);
+    let rep = run(&mut sim, &RunOptions::default()).unwrap();
+    let s = &rep.summary;
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["wall_crossings"], 0);
+    let e = s["mean_probe_eq_strain"].as_f64().unwrap();
+    let segal = 2.0 / 3f64.sqrt();
+    assert!(
+        (e - segal).abs() / segal < 0.05,
+        "mean probe strain {e} vs {segal}"
+    );
+}
+
 /// The die walls are impenetrable: a particle moved behind the outer wall of the entry
 /// channel (half a spacing into the steel, moving into it) is put back on the surface in the
 /// next step, its velocity into the wall removed, and the correction is counted.
