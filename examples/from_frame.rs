@@ -265,11 +265,7 @@ fn ab(
         for (v, sim) in [&mut *a, &mut *b].into_iter().enumerate() {
             let before = sim.world.resource::<SystemTimes>().seconds.clone();
             let t0 = Instant::now();
-            if v == 0 {
-                advance(sim, block)?;
-            } else {
-                advance_b(sim, block)?;
-            }
+            [advance, advance_b][v](sim, block)?;
             let mut r = vec![t0.elapsed().as_secs_f64()];
             let after = &sim.world.resource::<SystemTimes>().seconds;
             r.extend(after.iter().zip(&before).map(|(x, y)| x - y));

@@ -147,22 +147,27 @@ fn profile_marks_run_in_plan_order() {
 /// figure is in the README).
 #[test]
 fn reduced_resolution_ecap_run_completes() {
-    let ls = common::load(
-        "verification/segal.ron",
-        &[("numerics.dx", "0.001"), ("probes.radius", "0.0021")],
+    let (e, segal) = segal_probe_strain(&[("numerics.dx", "0.001"), ("probes.radius", "0.0021")]);
+    assert!(
+        (e - segal).abs() / segal < 0.2,
+        "mean probe strain {e} vs {segal}"
     );
+}
+
+/// Runs segal's whole stroke with `overrides`, checks that it completed without a failure or
+/// a wall crossing, and gives its `mean_probe_eq_strain` and Segal's 2/√3.
+fn segal_probe_strain(overrides: &[(&str, &str)]) -> (f64, f64) {
+    let ls = common::load("verification/segal.ron", overrides);
     let mut sim = Simulation::new(ls);
     let rep = run(&mut sim, &RunOptions::default()).unwrap();
     let s = &rep.summary;
     assert!(rep.failure.is_none(), "{:?}", rep.failure);
     assert_eq!(s["status"], "completed");
     assert_eq!(s["wall_crossings"], 0);
-    let e = s["mean_probe_eq_strain"].as_f64().unwrap();
-    let segal = 2.0 / 3f64.sqrt();
-    assert!(
-        (e - segal).abs() / segal < 0.2,
-        "mean probe strain {e} vs {segal}"
-    );
+    (
+        s["mean_probe_eq_strain"].as_f64().unwrap(),
+        2.0 / 3f64.sqrt(),
+    )
 }
 
 /// The Segal bar at the paper's resolution (dx = 0.25 mm, 8,000 particles, the whole
@@ -172,14 +177,7 @@ fn reduced_resolution_ecap_run_completes() {
 #[test]
 #[ignore = "long: about 10 minutes on 2 threads"]
 fn segal_steady_strain_within_5_percent() {
-    let ls = common::load("verification/segal.ron", &[]);
-    let mut sim = Simulation::new(ls);
-    let rep = run(&mut sim, &RunOptions::default()).unwrap();
-    let s = &rep.summary;
-    assert_eq!(s["status"], "completed");
-    assert_eq!(s["wall_crossings"], 0);
-    let e = s["mean_probe_eq_strain"].as_f64().unwrap();
-    let segal = 2.0 / 3f64.sqrt();
+    let (e, segal) = segal_probe_strain(&[]);
     assert!(
         (e - segal).abs() / segal < 0.05,
         "mean probe strain {e} vs {segal}"
