@@ -22,12 +22,26 @@
 //! pushes as a point along the line of centres, so its bisector normal does not reach
 //! particles that are farther than r₀ from it.
 //!
+//! **Wall friction** (`numerics.wall_friction` µ > 0; the paper's walls are frictionless): each
+//! contact also pushes against the particle's sliding velocity relative to the wall particle,
+//! v_t = vᵢ − v_b − ((vᵢ − v_b)·n) n, with Coulomb's µ times the contact's normal
+//! acceleration a_n,
+//!
+//! aᵢ −= min(µ a_n, w(t) |v_t| / (2 dt)) v_t/|v_t|,
+//!
+//! the cap being a regularised stick: friction alone at most halves the sliding speed in a
+//! step instead of reversing it (the hat weights of one wall sum to one, so a particle on a
+//! flat wall is capped at |v_t|/(2 dt) in all). The friction's reaction goes into the
+//! boundary's force like the normal one (the punch force then includes the friction on its
+//! face). The heat it makes is not added to any particle's internal energy. With µ = 0 the
+//! frictionless loop runs, to the bit as before.
+//!
 //! References: J.J. Monaghan, J. Comput. Phys. 110 (1994) 399 (repulsive boundary force);
 //! the paper's eq. (19) and §2.2 ("penalty function method").
 
 use crate::components::{Acceleration, Damage, Kinematics, Material, Particle};
 use crate::particle_table;
-use crate::resources::{Boundaries, BoundarySnapshot, NeighborList, SimConfig};
+use crate::resources::{Boundaries, BoundarySnapshot, NeighborList, SimClock, SimConfig};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -52,16 +66,54 @@ pub fn wall_contact(
     nl: Res<NeighborList>,
     snap: Res<BoundarySnapshot>,
     cfg: Res<SimConfig>,
+    clock: Res<SimClock>,
     mut bounds: ResMut<Boundaries>,
 ) {
     let Some((kin, part, mat, _dmg, mut acc)) = particle_table!(q) else {
         return;
     };
     let acc = acc.bypass_change_detection();
+    let law = Law {
+        r0: cfg.wall_range,
+        inv_dx: 1.0 / cfg.dx,
+        k_pen: cfg.wall_penalty,
+        mu: cfg.wall_friction,
+        half_inv_dt: if clock.dt > 0.0 { 0.5 / clock.dt } else { 0.0 },
+    };
     let nb = bounds.0.len();
-    let r0 = cfg.wall_range;
-    let inv_dx = 1.0 / cfg.dx;
-    let k_pen = cfg.wall_penalty;
+    let forces = if law.mu > 0.0 {
+        contacts::<true>(kin, part, mat, acc, &nl, &snap, &law, nb)
+    } else {
+        contacts::<false>(kin, part, mat, acc, &nl, &snap, &law, nb)
+    };
+    for (info, f) in bounds.0.iter_mut().zip(forces) {
+        info.force = f;
+    }
+}
+
+/// Constants of the contact law.
+struct Law {
+    r0: f64,
+    inv_dx: f64,
+    k_pen: f64,
+    mu: f64,
+    half_inv_dt: f64,
+}
+
+/// Adds the contact accelerations (with `FRICTION`, the tangential ones too) and returns the
+/// reaction on each of the `nb` boundaries.
+#[expect(clippy::too_many_arguments, reason = "the particle table's columns")]
+fn contacts<const FRICTION: bool>(
+    kin: &[Kinematics],
+    part: &[Particle],
+    mat: &[Material],
+    acc: &mut [Acceleration],
+    nl: &NeighborList,
+    snap: &BoundarySnapshot,
+    law: &Law,
+    nb: usize,
+) -> Vec<DVec2> {
+    let (r0, inv_dx, k_pen) = (law.r0, law.inv_dx, law.k_pen);
     // Reactions summed per fixed chunk of rows and the chunks in order, so that the reported
     // force has the same bits on any number of threads and in every run (a rayon fold
     // splits where the scheduler does).
@@ -103,7 +155,17 @@ pub fn wall_contact(
                     if wt <= 0.0 {
                         continue;
                     }
-                    let a = dcoef * linear_penalty(d, r0) * wt * n;
+                    let an = dcoef * linear_penalty(d, r0) * wt;
+                    let mut a = an * n;
+                    if FRICTION {
+                        let vrel = kin[i].v - snap.v[b];
+                        let vt = vrel - vrel.dot(n) * n;
+                        let s = vt.length();
+                        if s > 0.0 {
+                            let at = (law.mu * an).min(wt * s * law.half_inv_dt);
+                            a -= vt * (at / s);
+                        }
+                    }
                     out.a += a;
                     f[snap.boundary[b] as usize] -= part[i].mass * a;
                 }
@@ -117,9 +179,7 @@ pub fn wall_contact(
             *x += y;
         }
     }
-    for (info, f) in bounds.0.iter_mut().zip(forces) {
-        info.force = f;
-    }
+    forces
 }
 
 #[cfg(test)]

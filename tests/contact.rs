@@ -1,6 +1,9 @@
 //! Frictionless body–body contact (`systems/body_contact.rs`): two elastic steel blocks meet
 //! head on and rebound without interpenetrating, sticking or losing momentum; a block pressed
-//! onto another slides along its face without losing tangential velocity.
+//! onto another slides along its face without losing tangential velocity. Wall friction
+//! (`systems/wall_contact.rs`, `numerics.wall_friction`): a block pressed onto a wall and
+//! sliding takes Coulomb's µ times the normal impulse, and a block pulled along the wall
+//! with less than µ times the pressing force sticks.
 
 use bevy_ecs::prelude::*;
 use ecap_ecs::components::{Acceleration, Particle};
@@ -183,4 +186,132 @@ fn body_contact_is_planned_only_for_several_bodies() {
     let ls = ecap_ecs::scene::load_file(&path).unwrap();
     let plan = ecap_ecs::schedule::plan(&ls);
     assert!(!plan.has("body_contact"), "{}", plan.describe());
+}
+
+/// Acceleration pressing body 0 onto the floor (−y), and pulling it along +x, m/s².
+#[derive(Resource, Clone, Copy)]
+struct Load {
+    down: f64,
+    along: f64,
+}
+
+fn load_body0(load: Res<Load>, mut q: Query<(&Particle, &mut Acceleration)>) {
+    for (p, mut a) in q.iter_mut() {
+        if p.body == 0 {
+            a.a.y -= load.down;
+            a.a.x += load.along;
+        }
+    }
+}
+
+/// What a block on a wall did: the ratio of the wall's tangential to normal impulse, the
+/// block's slide in dx, its final v_x, and the closest approach of its particles to the wall
+/// surface y = 0 in dx.
+struct Slide {
+    impulse_ratio: f64,
+    slid_dx: f64,
+    vx: f64,
+    min_y_dx: f64,
+}
+
+/// A 2.5 × 2.5 mm steel block resting on the floor y = 0 (its bottom row at dx/2, the wall
+/// penalty's range), pressed with `PRESS_G`, pulled along with `along` and moving at `v0`,
+/// for `t_end`, with wall friction `mu`.
+fn wall_slide(mu: f64, v0: f64, along: f64, t_end: f64) -> Slide {
+    let text = format!(
+        r#"Scene(
+    name: "wall_slide",
+    materials: {{ "steel": Custom(source: "test: steel-like elastic solid", density: 7850.0,
+                                  youngs_modulus: 2.0e11, poisson_ratio: 0.3) }},
+    bodies: [ BodySpec(name: "block", material: "steel",
+                       shape: Rectangle(min: (0.001, 0.0), max: (0.0035, 0.0025)),
+                       velocity: Uniform(vx: {v0}, vy: 0.0)) ],
+    boundaries: [ BoundarySpec(name: "floor", segments: [((-0.002, 0.0), (0.012, 0.0))], layers: 2) ],
+    numerics: Numerics(dx: {DX}, wall_friction: {mu}),
+    run: RunSpec(end_time: 1.0),
+)"#
+    );
+    let ls = load_str(&text, "wall_slide", &[]).unwrap();
+    let mut sim = Simulation::builder(ls)
+        .add_systems(load_body0.in_set(SphSet::Repulsion))
+        .build();
+    sim.world.insert_resource(Load {
+        down: PRESS_G,
+        along,
+    });
+    let (x0, _, _, _) = body_com(&mut sim, 0);
+    let (mut impulse, mut min_y) = (DVec2::ZERO, f64::INFINITY);
+    while sim.clock().t < t_end {
+        let t0 = sim.clock().t;
+        sim.step().unwrap();
+        let dt = sim.clock().t - t0;
+        impulse += sim.world.resource::<ecap_ecs::resources::Boundaries>().0[0].force * dt;
+        let st = sim.state();
+        min_y = st.x.iter().map(|x| x.y).fold(min_y, f64::min);
+    }
+    let (x1, v1, _, _) = body_com(&mut sim, 0);
+    Slide {
+        impulse_ratio: impulse.x / impulse.y,
+        slid_dx: (x1.x - x0.x) / DX,
+        vx: v1.x,
+        min_y_dx: min_y / DX,
+    }
+}
+
+#[test]
+fn block_sliding_on_a_wall_takes_coulomb_friction() {
+    // Sliding at 10 m/s over 4 dx: the tangential speed stays far above the stick cap, so
+    // every contact slips and the wall's tangential impulse is µ times its normal impulse
+    // (the force on the wall points down and along +x, with the slide).
+    let t_end = 4.0 * DX / 10.0;
+    for mu in [0.0, 0.1, 0.3] {
+        let s = wall_slide(mu, 10.0, 0.0, t_end);
+        eprintln!(
+            "µ = {mu}: impulse ratio {:.4}, slid {:.2} dx, v_x {:.4} m/s, lowest particle {:.3} dx",
+            s.impulse_ratio, s.slid_dx, s.vx, s.min_y_dx
+        );
+        // The ratio is tangential over normal, the normal impulse being negative (down).
+        let ratio = -s.impulse_ratio;
+        if mu == 0.0 {
+            assert!(ratio.abs() < 0.02, "frictionless wall: ratio {ratio}");
+        } else {
+            assert!(
+                (ratio - mu).abs() < 0.05 * mu,
+                "µ = {mu}: tangential/normal impulse {ratio}"
+            );
+        }
+        // Lost v_x ≈ µ g t (0.12 m/s at µ = 0.3).
+        let lost = 10.0 - s.vx;
+        assert!(
+            (lost - mu * PRESS_G * t_end).abs() < 0.1 * mu * PRESS_G * t_end + 2e-3,
+            "µ = {mu}: v_x lost {lost}"
+        );
+        assert!(s.min_y_dx > 0.3, "block sank into the wall: {} dx", s.min_y_dx);
+    }
+}
+
+#[test]
+fn block_pulled_below_the_friction_limit_sticks() {
+    // Pulled along with half µ g, a block at rest stays put (the capped friction leaves an
+    // elastic creep of a few mm/s); pulled with twice µ g it slides at (2 − 1) µ g.
+    let (mu, t_end) = (0.3, 1.0e-4);
+    let stick = wall_slide(mu, 0.0, 0.5 * mu * PRESS_G, t_end);
+    let slip = wall_slide(mu, 0.0, 2.0 * mu * PRESS_G, t_end);
+    eprintln!(
+        "pulled at 0.5 µg: slid {:.2e} dx, v_x {:.2e} m/s; at 2 µg: slid {:.3} dx, v_x {:.4} m/s",
+        stick.slid_dx, stick.vx, slip.slid_dx, slip.vx
+    );
+    // Without friction the half-µg pull would move the block ½ a t² = 0.12 dx.
+    let free = 0.5 * 0.5 * mu * PRESS_G * t_end * t_end / DX;
+    assert!(
+        stick.slid_dx.abs() < 0.05 * free,
+        "stuck block slid {} dx (free: {free} dx)",
+        stick.slid_dx
+    );
+    let v_expected = mu * PRESS_G * t_end;
+    assert!(
+        (slip.vx - v_expected).abs() < 0.1 * v_expected,
+        "sliding block: v_x {} against {v_expected}",
+        slip.vx
+    );
 }
