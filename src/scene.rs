@@ -1031,6 +1031,12 @@ Scene(
             e.contains("numerics.cfl") && e.contains("after --set"),
             "{e}"
         );
+        let ov = vec![("numerics.wall_friction".to_string(), "-0.1".to_string())];
+        let e = load_str(MINI, "mini.ron", &ov).unwrap_err().to_string();
+        assert!(
+            e.contains("numerics.wall_friction") && e.contains("-0.1") && e.contains("[0, 2]"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -194,7 +194,14 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         v.push(PlannedSystem {
             name: "wall_contact",
             set: SphSet::Contact,
-            reason: Some(format!("boundaries {names:?}")),
+            reason: Some(if sc.numerics.wall_friction > 0.0 {
+                format!(
+                    "boundaries {names:?}, with Coulomb friction µ = {}",
+                    sc.numerics.wall_friction
+                )
+            } else {
+                format!("boundaries {names:?}")
+            }),
         });
     }
     if sc.bodies.len() > 1 {

@@ -286,7 +286,11 @@ fn block_sliding_on_a_wall_takes_coulomb_friction() {
             (lost - mu * PRESS_G * t_end).abs() < 0.1 * mu * PRESS_G * t_end + 2e-3,
             "µ = {mu}: v_x lost {lost}"
         );
-        assert!(s.min_y_dx > 0.3, "block sank into the wall: {} dx", s.min_y_dx);
+        assert!(
+            s.min_y_dx > 0.3,
+            "block sank into the wall: {} dx",
+            s.min_y_dx
+        );
     }
 }
 
