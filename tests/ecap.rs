@@ -126,6 +126,28 @@ fn schedules_are_as_planned_and_unambiguous() {
     }
 }
 
+/// `ecap-ecs schedule` says why `wall_contact` runs, and with which friction.
+#[test]
+fn wall_contact_reason_names_the_friction() {
+    let reason = |sets: &[(&str, &str)]| {
+        let ls = common::load("fe_can.ron", sets);
+        let plan = ecap_ecs::schedule::plan(&ls);
+        let s = plan
+            .systems
+            .iter()
+            .find(|s| s.name == "wall_contact")
+            .unwrap();
+        s.reason.clone().unwrap()
+    };
+    let off = reason(&[]);
+    assert!(
+        off.contains("\"die\"") && !off.contains("friction"),
+        "{off}"
+    );
+    let on = reason(&[("numerics.wall_friction", "0.1")]);
+    assert!(on.contains("Coulomb friction µ = 0.1"), "{on}");
+}
+
 /// `--profile` attributes each system's time to it: in every shipped scene the timing marks
 /// run in plan order in the first step (a mark that runs late takes the time of the systems
 /// before it).
