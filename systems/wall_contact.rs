@@ -131,7 +131,7 @@ fn contacts<const FRICTION: bool>(
                 if part[i].fixed {
                     continue;
                 }
-                let xi = kin[i].x;
+                let (xi, vi) = (kin[i].x, kin[i].v);
                 let dcoef = k_pen * mat[i].cl * mat[i].cl;
                 for &b in nl.boundary(i) {
                     let b = b as usize;
@@ -158,7 +158,7 @@ fn contacts<const FRICTION: bool>(
                     let an = dcoef * linear_penalty(d, r0) * wt;
                     let mut a = an * n;
                     if FRICTION {
-                        let vrel = kin[i].v - snap.v[b];
+                        let vrel = vi - snap.v[b];
                         let vt = vrel - vrel.dot(n) * n;
                         let s = vt.length();
                         if s > 0.0 {

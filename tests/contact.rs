@@ -13,15 +13,21 @@ use glam::DVec2;
 
 const DX: f64 = 0.25e-3;
 
-/// Steel-like elastic material (E = 200 GPa, ν = 0.3, ρ = 7850 kg/m³) and two bodies.
+/// Steel-like elastic material (E = 200 GPa, ν = 0.3, ρ = 7850 kg/m³) and the bodies.
 fn scene(name: &str, bodies: &str, end_time: f64) -> String {
+    scene_with(name, bodies, "", "", end_time)
+}
+
+/// [`scene`] with `extra` scene fields (e.g. boundaries) and `numerics` fields after `dx`.
+fn scene_with(name: &str, bodies: &str, extra: &str, numerics: &str, end_time: f64) -> String {
     format!(
         r#"Scene(
     name: "{name}",
     materials: {{ "steel": Custom(source: "test: steel-like elastic solid", density: 7850.0,
                                   youngs_modulus: 2.0e11, poisson_ratio: 0.3) }},
     bodies: [ {bodies} ],
-    numerics: Numerics(dx: {DX}),
+    {extra}
+    numerics: Numerics(dx: {DX}{numerics}),
     run: RunSpec(end_time: {end_time}),
 )"#
     )
@@ -115,10 +121,19 @@ fn head_on_blocks_rebound_without_penetration_sticking_or_momentum_loss() {
 /// ρ g H = 7850 · 4×10⁴ · 2.5×10⁻³ ≈ 0.8 MPa.
 const PRESS_G: f64 = 4.0e4;
 
-fn press(mut q: Query<(&Particle, &mut Acceleration)>) {
+/// Acceleration of one body: pressing it down (−y) and pulling it along +x, m/s².
+#[derive(Resource, Clone, Copy)]
+struct Load {
+    body: u16,
+    down: f64,
+    along: f64,
+}
+
+fn load_body(load: Res<Load>, mut q: Query<(&Particle, &mut Acceleration)>) {
     for (p, mut a) in q.iter_mut() {
-        if p.body == 1 {
-            a.a.y -= PRESS_G;
+        if p.body == load.body {
+            a.a.y -= load.down;
+            a.a.x += load.along;
         }
     }
 }
@@ -137,8 +152,13 @@ fn pressed_block_slides_without_friction() {
                  velocity: Uniform(vx: 10.0, vy: 0.0)),"#;
     let ls = load_str(&scene("slide", bodies, 1.0), "slide", &[]).unwrap();
     let mut sim = Simulation::builder(ls)
-        .add_systems(press.in_set(SphSet::Repulsion))
+        .add_systems(load_body.in_set(SphSet::Repulsion))
         .build();
+    sim.world.insert_resource(Load {
+        body: 1,
+        down: PRESS_G,
+        along: 0.0,
+    });
     let t_end = 4.0 * DX / v_t;
     let (x0, _, p0, m) = body_com(&mut sim, 1);
     let (mut min_gap, mut steps) = (f64::INFINITY, 0);
@@ -188,22 +208,6 @@ fn body_contact_is_planned_only_for_several_bodies() {
     assert!(!plan.has("body_contact"), "{}", plan.describe());
 }
 
-/// Acceleration pressing body 0 onto the floor (−y), and pulling it along +x, m/s².
-#[derive(Resource, Clone, Copy)]
-struct Load {
-    down: f64,
-    along: f64,
-}
-
-fn load_body0(load: Res<Load>, mut q: Query<(&Particle, &mut Acceleration)>) {
-    for (p, mut a) in q.iter_mut() {
-        if p.body == 0 {
-            a.a.y -= load.down;
-            a.a.x += load.along;
-        }
-    }
-}
-
 /// What a block on a wall did: the ratio of the wall's tangential to normal impulse, the
 /// block's slide in dx, its final v_x, and the closest approach of its particles to the wall
 /// surface y = 0 in dx.
@@ -218,24 +222,26 @@ struct Slide {
 /// penalty's range), pressed with `PRESS_G`, pulled along with `along` and moving at `v0`,
 /// for `t_end`, with wall friction `mu`.
 fn wall_slide(mu: f64, v0: f64, along: f64, t_end: f64) -> Slide {
-    let text = format!(
-        r#"Scene(
-    name: "wall_slide",
-    materials: {{ "steel": Custom(source: "test: steel-like elastic solid", density: 7850.0,
-                                  youngs_modulus: 2.0e11, poisson_ratio: 0.3) }},
-    bodies: [ BodySpec(name: "block", material: "steel",
-                       shape: Rectangle(min: (0.001, 0.0), max: (0.0035, 0.0025)),
-                       velocity: Uniform(vx: {v0}, vy: 0.0)) ],
-    boundaries: [ BoundarySpec(name: "floor", segments: [((-0.002, 0.0), (0.012, 0.0))], layers: 2) ],
-    numerics: Numerics(dx: {DX}, wall_friction: {mu}),
-    run: RunSpec(end_time: 1.0),
-)"#
+    let block = format!(
+        r#"BodySpec(name: "block", material: "steel",
+                    shape: Rectangle(min: (0.001, 0.0), max: (0.0035, 0.0025)),
+                    velocity: Uniform(vx: {v0}, vy: 0.0)),"#
+    );
+    let floor = r#"boundaries: [ BoundarySpec(name: "floor",
+                   segments: [((-0.002, 0.0), (0.012, 0.0))], layers: 2) ],"#;
+    let text = scene_with(
+        "wall_slide",
+        &block,
+        floor,
+        &format!(", wall_friction: {mu}"),
+        1.0,
     );
     let ls = load_str(&text, "wall_slide", &[]).unwrap();
     let mut sim = Simulation::builder(ls)
-        .add_systems(load_body0.in_set(SphSet::Repulsion))
+        .add_systems(load_body.in_set(SphSet::Repulsion))
         .build();
     sim.world.insert_resource(Load {
+        body: 0,
         down: PRESS_G,
         along,
     });
@@ -280,7 +286,7 @@ fn block_sliding_on_a_wall_takes_coulomb_friction() {
                 "µ = {mu}: tangential/normal impulse {ratio}"
             );
         }
-        // Lost v_x ≈ µ g t (0.12 m/s at µ = 0.3).
+        // Lost v_x ≈ µ g t (1.2 m/s at µ = 0.3).
         let lost = 10.0 - s.vx;
         assert!(
             (lost - mu * PRESS_G * t_end).abs() < 0.1 * mu * PRESS_G * t_end + 2e-3,
