@@ -10,8 +10,9 @@
 //!   (density, constitutive) drift over the iterations; the timing does not depend on it.
 //!   `strain_rate` is not scheduled in fe_can (its sum is taken in the density pass); the
 //!   `system_plate/strain_rate` bench times it where the gradient correction is on.
-//! - `schedule/*`: fe_can with the Verlet skin (default) against a rebuild every step, and
-//!   on 1 and 2 threads (a rayon pool per variant, `install`ed around the step).
+//! - `schedule/*`: fe_can with the Verlet skin (default) against a rebuild every step; the
+//!   table sorted into cell order (`cell_ordered`, see systems/reorder.rs); on 1 and 2
+//!   threads (a rayon pool per variant, `install`ed around the step).
 //! - `skip/*`: fe_can with and without the damage and repulsion systems (the plan filtered):
 //!   the time a system that the plan leaves out saves.
 //! - `scaling/<particles>`: fe_can from dx = 0.5 mm (2,000 particles) to 0.05 mm (200,000),
@@ -144,6 +145,13 @@ fn schedules(c: &mut Criterion) {
             dirty(&mut sim.world);
             black_box(sim.step()).unwrap()
         })
+    });
+    // Storage order (systems/reorder.rs): the step on the table sorted into cell order once,
+    // against `skin` (the set-up's lattice order).
+    let mut sorted = warm(Simulation::new(load("fe_can", &[])));
+    reorder::reorder_now(&mut sorted.world).expect("core components only");
+    g.bench_function("cell_ordered", |b| {
+        b.iter(|| black_box(sorted.step()).unwrap())
     });
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new()

@@ -254,9 +254,16 @@ fn ab(
     advance: &dyn Fn(&mut Simulation, usize) -> Result<()>,
     advance_b: &dyn Fn(&mut Simulation, usize) -> Result<()>,
 ) -> Result<()> {
-    let names = a.world.resource::<SystemTimes>().names.clone();
-    if b.world.resource::<SystemTimes>().names != names {
-        bail!("--ab changes the schedule ({names:?} against B's); compare the whole step only");
+    // A system planned in one variant only (say `reorder`) is shown with "-" for the other.
+    let names_ab = [
+        a.world.resource::<SystemTimes>().names.clone(),
+        b.world.resource::<SystemTimes>().names.clone(),
+    ];
+    let mut names: Vec<&'static str> = names_ab[0].clone();
+    for n in &names_ab[1] {
+        if !names.contains(n) {
+            names.push(n);
+        }
     }
     // Per variant: per block, [whole step, system 0, system 1, …] in ms per step.
     let mut rows: [Vec<Vec<f64>>; 2] = [Vec::new(), Vec::new()];
@@ -268,7 +275,12 @@ fn ab(
             [advance, advance_b][v](sim, block)?;
             let mut r = vec![t0.elapsed().as_secs_f64()];
             let after = &sim.world.resource::<SystemTimes>().seconds;
-            r.extend(after.iter().zip(&before).map(|(x, y)| x - y));
+            r.extend(names.iter().map(|n| {
+                names_ab[v]
+                    .iter()
+                    .position(|m| m == n)
+                    .map_or(f64::NAN, |k| after[k] - before[k])
+            }));
             rows[v].push(r.iter().map(|s| s / block as f64 * 1e3).collect());
         }
     }
@@ -284,11 +296,18 @@ fn ab(
     );
     println!("  {:<16} {:>9} {:>9} {:>7}", "ms per step", "A", "B", "B/A");
     for (k, name) in std::iter::once("whole step")
-        .chain(names.iter().map(|s| &**s))
+        .chain(names.iter().copied())
         .enumerate()
     {
         let (x, y) = (median(0, k), median(1, k));
-        println!("  {name:<16} {x:9.4} {y:9.4} {:7.3}", y / x);
+        let show = |t: f64| {
+            if t.is_nan() {
+                format!("{:>9}", "-")
+            } else {
+                format!("{t:9.4}")
+            }
+        };
+        println!("  {name:<16} {} {} {:7.3}", show(x), show(y), y / x);
     }
     Ok(())
 }

@@ -47,6 +47,9 @@ pub struct SimConfig {
     pub gradient_correction: bool,
     /// Stop when dt < this × first dt.
     pub dt_collapse_fraction: f64,
+    /// Steps between sorts of the particle table into cell order (0: never; see
+    /// [`crate::systems::reorder`]).
+    pub reorder_every: u64,
 }
 
 /// Simulated time.
@@ -186,6 +189,8 @@ pub struct NeighborList {
     pub didx: Vec<u32>,
     /// Rebuilds so far.
     pub rebuilds: u64,
+    /// Sorts of the particle table into cell order so far ([`crate::systems::reorder`]).
+    pub reorders: u64,
     /// Force a rebuild at the next step (set when validity changes).
     pub dirty: bool,
 }

@@ -66,6 +66,23 @@ impl SimulationBuilder {
         self
     }
 
+    /// Registers a component that the added systems put on every particle, so that
+    /// [`crate::systems::reorder`] moves it with the particle's other components (a scene with
+    /// `numerics.reorder_every` > 0 and an unregistered particle component stops at its
+    /// first reorder, naming the component).
+    pub fn particle_component<T: Component<Mutability = bevy_ecs::component::Mutable> + Clone>(
+        mut self,
+    ) -> Self {
+        self.extensions.push(Box::new(|_, world| {
+            let mut cols = world
+                .remove_resource::<crate::systems::reorder::ParticleColumns>()
+                .unwrap_or_default();
+            cols.register::<T>(world);
+            world.insert_resource(cols);
+        }));
+        self
+    }
+
     /// Leaves out the planned systems (benches assemble schedules by hand).
     pub fn without_default_systems(mut self) -> Self {
         self.with_defaults = false;
@@ -98,7 +115,7 @@ impl SimulationBuilder {
     }
 }
 
-/// Per-particle state read back from the world, in table-row order.
+/// Per-particle state read back from the world (in id order from [`Simulation::state`]).
 #[derive(Clone, Debug, Default)]
 pub struct State {
     /// Particle id.
@@ -190,8 +207,38 @@ impl Simulation {
             .sum()
     }
 
-    /// Reads the particle state.
+    /// Reads the particle state, in the order of the particles' ids (the table's rows may be
+    /// in another order, see [`crate::systems::reorder`]).
     pub fn state(&mut self) -> State {
+        let s = self.state_in_table_order();
+        if s.id.is_sorted() {
+            return s;
+        }
+        let mut order: Vec<usize> = (0..s.id.len()).collect();
+        order.sort_unstable_by_key(|&k| s.id[k]);
+        fn pick<T: Clone>(v: &[T], order: &[usize]) -> Vec<T> {
+            order.iter().map(|&k| v[k].clone()).collect()
+        }
+        State {
+            id: pick(&s.id, &order),
+            body: pick(&s.body, &order),
+            material: pick(&s.material, &order),
+            x: pick(&s.x, &order),
+            v: pick(&s.v, &order),
+            rho: pick(&s.rho, &order),
+            p: pick(&s.p, &order),
+            tau: pick(&s.tau, &order),
+            seq: pick(&s.seq, &order),
+            eps_p: pick(&s.eps_p, &order),
+            damage: pick(&s.damage, &order),
+            valid: pick(&s.valid, &order),
+            mass: pick(&s.mass, &order),
+            e: pick(&s.e, &order),
+        }
+    }
+
+    /// Reads the particle state in table-row order.
+    pub fn state_in_table_order(&mut self) -> State {
         let mut s = State::default();
         let mut q = self.world.query::<(
             &Particle,
@@ -749,6 +796,7 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         "particle_steps_per_second": if wall > 0.0 { (n as f64) * (steps_done as f64) / wall } else { 0.0 },
         "threads": rayon::current_num_threads(),
         "neighbor_rebuilds": nl.rebuilds,
+        "reorders": nl.reorders,
         "frames": frame_no,
         "measured": sampler.finish(),
         "bodies": bodies,

@@ -301,6 +301,11 @@ pub struct Numerics {
     /// Stop when dt falls below this fraction of the first step's dt.
     #[serde(default = "d_dt_floor")]
     pub dt_collapse_fraction: f64,
+    /// Steps between sorts of the particle table into the Z order of the neighbour cells, so
+    /// that neighbours are close in memory (0, the default: never; see
+    /// [`crate::systems::reorder`]). Results agree to round-off with any period.
+    #[serde(default)]
+    pub reorder_every: u64,
 }
 
 fn d_h_over_dx() -> f64 {

@@ -134,6 +134,16 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
             )),
         });
     }
+    if sc.numerics.reorder_every > 0 {
+        v.push(PlannedSystem {
+            name: "reorder",
+            set: SphSet::Neighbors,
+            reason: Some(format!(
+                "numerics.reorder_every = {}: the particle table is sorted into cell order every {} steps",
+                sc.numerics.reorder_every, sc.numerics.reorder_every
+            )),
+        });
+    }
     v.push(core("neighbors", SphSet::Neighbors));
     v.push(core("density", SphSet::Density));
     // Without the gradient correction the density system's pair pass also sums the velocity
@@ -338,6 +348,7 @@ pub fn add_planned(s: &mut Schedule, plan: &SchedulePlan, world: &mut World, pro
         match p.name {
             "time_step" => add_one(s, time_step::time_step, set, pr),
             "move_boundaries" => add_one(s, boundaries::move_boundaries, set, pr),
+            "reorder" => add_one(s, reorder::reorder.before(neighbors::neighbors), set, pr),
             "neighbors" => add_one(s, neighbors::neighbors, set, pr),
             "density" => add_one(s, density::density, set, pr),
             "strain_rate" => add_one(s, strain_rate::strain_rate, set, pr),

@@ -91,7 +91,8 @@ pub fn mark_corners(ps: &mut [BoundaryParticle], dx: f64) {
     }
 }
 
-/// Rows of the particle table nearest each tracked point.
+/// The particle nearest each tracked point at set-up, by id (= its row at set-up and in
+/// [`crate::run::Simulation::state`]).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct Tracked(pub Vec<(String, usize)>);
 
@@ -284,7 +285,10 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         density_diffusion: nm.density_diffusion,
         damage_coupled: nm.damage_coupling == crate::scene::DamageCoupling::Coupled,
         debris_damping: nm.debris_damping,
+        reorder_every: nm.reorder_every,
     });
+    let columns = crate::systems::reorder::ParticleColumns::core(&mut world);
+    world.insert_resource(columns);
     world.insert_resource(SimClock::default());
     world.insert_resource(table);
     world.insert_resource(bodies);

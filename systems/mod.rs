@@ -10,6 +10,7 @@ pub mod energy;
 pub mod integrate;
 pub mod momentum;
 pub mod neighbors;
+pub mod reorder;
 pub mod repulsion;
 pub mod strain_rate;
 pub mod time_step;

@@ -447,6 +447,7 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         density_diffusion: 0.0,
         damage_coupled,
         dt_collapse_fraction: 1e-3,
+        reorder_every: 0,
     });
 }
 
