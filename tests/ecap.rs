@@ -194,7 +194,8 @@ fn segal_probe_strain(overrides: &[(&str, &str)]) -> (f64, f64) {
 
 /// The Segal bar at the paper's resolution (dx = 0.25 mm, 8,000 particles, the whole
 /// 40 mm stroke): the mean of the nine probes in the steady zone within 5 % of 2/√3. Tenth
-/// session: 1.103 (−4.5 %), 511 s on 2 threads. Long, so not in the default run:
+/// session, C = 0.25: 1.103 (−4.5 %), 511 s on 2 threads; fourteenth, the scene's C = 0.3:
+/// 1.112 (−3.7 %). Long, so not in the default run:
 /// `cargo test --release -- --ignored segal_steady_strain_within_5_percent`.
 #[test]
 #[ignore = "long: about 10 minutes on 2 threads"]
