@@ -52,6 +52,13 @@ pub struct SimConfig {
     pub reorder_every: u64,
 }
 
+impl SimConfig {
+    /// Radius of the neighbour lists: the kernel's support plus the skin.
+    pub fn list_radius(&self) -> f64 {
+        self.kernel.support() + self.skin
+    }
+}
+
 /// Simulated time.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct SimClock {

@@ -170,7 +170,7 @@ pub fn neighbors(
         return;
     };
     let n = kin.len();
-    let radius = cfg.kernel.support() + cfg.skin;
+    let radius = cfg.list_radius();
 
     let needs_rebuild = nl.dirty || nl.x_build.len() != n || nl.bx_build.len() != snap.x.len() || {
         let dmax = kin

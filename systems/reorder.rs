@@ -70,15 +70,13 @@ impl ParticleColumns {
 fn permute_column<T: Component<Mutability = Mutable> + Clone>(world: &mut World, perm: &[u32]) {
     let mut qs = world.query_filtered::<&mut T, With<Particle>>();
     let mut q = qs.query_mut(world);
-    let Ok(mut it) = q.contiguous_iter_mut() else {
+    let Some(mut col) = crate::particle_table!(q) else {
         return;
     };
-    if let Some(mut col) = it.next() {
-        let s = col.bypass_change_detection();
-        let old: Vec<T> = s.to_vec();
-        for (dst, &src) in s.iter_mut().zip(perm) {
-            *dst = old[src as usize].clone();
-        }
+    let s = col.bypass_change_detection();
+    let old: Vec<T> = s.to_vec();
+    for (dst, &src) in s.iter_mut().zip(perm) {
+        *dst = old[src as usize].clone();
     }
 }
 
@@ -176,7 +174,7 @@ pub fn reorder_now(world: &mut World) -> Result<(), String> {
         .map(|k| k.x)
         .collect();
     let cfg = world.resource::<SimConfig>();
-    let perm = cell_order(&x, cfg.kernel.support() + cfg.skin);
+    let perm = cell_order(&x, cfg.list_radius());
     if perm.iter().enumerate().all(|(k, &i)| k == i as usize) {
         return Ok(());
     }
