@@ -11,8 +11,10 @@
 //!   `strain_rate` is not scheduled in fe_can (its sum is taken in the density pass); the
 //!   `system_plate/strain_rate` bench times it where the gradient correction is on.
 //! - `schedule/*`: fe_can with the Verlet skin (default) against a rebuild every step; the
-//!   table sorted into cell order (`cell_ordered`, see systems/reorder.rs); on 1 and 2
-//!   threads (a rayon pool per variant, `install`ed around the step).
+//!   table sorted into cell order (`cell_ordered`, see systems/reorder.rs); the pair sums
+//!   in scalar loops (`scalar_pairs`, `numerics.simd = false`) against the default SSE2
+//!   lanes (`skin`); on 1 and 2 threads (a rayon pool per variant, `install`ed around the
+//!   step).
 //! - `skip/*`: fe_can with and without the damage and repulsion systems (the plan filtered):
 //!   the time a system that the plan leaves out saves.
 //! - `scaling/<particles>`: fe_can from dx = 0.5 mm (2,000 particles) to 0.05 mm (200,000),
@@ -152,6 +154,14 @@ fn schedules(c: &mut Criterion) {
     reorder::reorder_now(&mut sorted.world).expect("core components only");
     g.bench_function("cell_ordered", |b| {
         b.iter(|| black_box(sorted.step()).unwrap())
+    });
+    // The pair sums without the SSE2 lanes (systems/neighbors.rs), against `skin`.
+    let mut scalar = warm(Simulation::new(load(
+        "fe_can",
+        &[("numerics.simd", "false")],
+    )));
+    g.bench_function("scalar_pairs", |b| {
+        b.iter(|| black_box(scalar.step()).unwrap())
     });
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new()

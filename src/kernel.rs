@@ -101,6 +101,98 @@ impl CubicSpline {
         }
     }
 
+    /// [`Self::w_and_f`] for two pairs in the lanes of an SSE2 vector: both pieces computed
+    /// and the pair's one selected, with the scalar expressions, so each lane holds the
+    /// scalar function's values to the bit.
+    ///
+    /// # Safety
+    /// The processor must have SSE2, which every x86-64 processor has.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub fn w_and_f_x2(
+        &self,
+        r2: std::arch::x86_64::__m128d,
+    ) -> (std::arch::x86_64::__m128d, std::arch::x86_64::__m128d) {
+        use std::arch::x86_64::*;
+        let b = _mm_set1_pd;
+        let r = _mm_sqrt_pd(r2);
+        let q = _mm_mul_pd(r, b(self.inv_h));
+        let s = self.sigma * self.inv_h;
+        let inner = _mm_cmplt_pd(q, b(1.0));
+        let sel =
+            |m: __m128d, a: __m128d, z: __m128d| _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, z));
+        let w_in = _mm_mul_pd(
+            b(self.sigma),
+            _mm_add_pd(
+                _mm_sub_pd(b(1.0), _mm_mul_pd(_mm_mul_pd(b(1.5), q), q)),
+                _mm_mul_pd(_mm_mul_pd(_mm_mul_pd(b(0.75), q), q), q),
+            ),
+        );
+        let f_in = _mm_mul_pd(
+            _mm_mul_pd(b(s), _mm_add_pd(b(-3.0), _mm_mul_pd(b(2.25), q))),
+            b(self.inv_h),
+        );
+        let t = _mm_sub_pd(b(2.0), q);
+        let w_out = _mm_mul_pd(_mm_mul_pd(_mm_mul_pd(b(self.sigma * 0.25), t), t), t);
+        let f_out = _mm_div_pd(_mm_mul_pd(_mm_mul_pd(b(-s * 0.75), t), t), r);
+        (sel(inner, w_in, w_out), sel(inner, f_in, f_out))
+    }
+
+    /// [`Self::w_f_and_inv`] for two pairs in the lanes of an SSE2 vector: both spline
+    /// pieces computed and the pair's one selected, with the same expressions, so each lane
+    /// holds the scalar function's values to the bit.
+    ///
+    /// # Safety
+    /// The processor must have SSE2, which every x86-64 processor has.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub fn w_f_and_inv_x2(
+        &self,
+        r2: std::arch::x86_64::__m128d,
+        e2: f64,
+    ) -> (
+        std::arch::x86_64::__m128d,
+        std::arch::x86_64::__m128d,
+        std::arch::x86_64::__m128d,
+    ) {
+        use std::arch::x86_64::*;
+        let b = _mm_set1_pd;
+        let r = _mm_sqrt_pd(r2);
+        let q = _mm_mul_pd(r, b(self.inv_h));
+        let s = self.sigma * self.inv_h;
+        let d = _mm_add_pd(r2, b(e2));
+        let inner = _mm_cmplt_pd(q, b(1.0));
+        let sel =
+            |m: __m128d, a: __m128d, z: __m128d| _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, z));
+        // Inner piece: 1/d; outer piece: 1/(r d), from one division.
+        let inv = _mm_div_pd(b(1.0), sel(inner, d, _mm_mul_pd(r, d)));
+        // σ(1 − 1.5q² + 0.75q³), multiplied in the scalar form's order.
+        let w_in = _mm_mul_pd(
+            b(self.sigma),
+            _mm_add_pd(
+                _mm_sub_pd(b(1.0), _mm_mul_pd(_mm_mul_pd(b(1.5), q), q)),
+                _mm_mul_pd(_mm_mul_pd(_mm_mul_pd(b(0.75), q), q), q),
+            ),
+        );
+        let f_in = _mm_mul_pd(
+            _mm_mul_pd(b(s), _mm_add_pd(b(-3.0), _mm_mul_pd(b(2.25), q))),
+            b(self.inv_h),
+        );
+        let t = _mm_sub_pd(b(2.0), q);
+        let w_out = _mm_mul_pd(_mm_mul_pd(_mm_mul_pd(b(self.sigma * 0.25), t), t), t);
+        let f_out = _mm_mul_pd(
+            _mm_mul_pd(_mm_mul_pd(b(-s * 0.75), t), t),
+            _mm_mul_pd(d, inv),
+        );
+        (
+            sel(inner, w_in, w_out),
+            sel(inner, f_in, f_out),
+            sel(inner, inv, _mm_mul_pd(r, inv)),
+        )
+    }
+
     /// W, (dW/dr)/r and 1/(r² + e2) for a pair at squared distance `r2` inside the support
     /// (0 ≤ r2 < 4h²), with one division per pair: the outer piece's 1/r and 1/(r² + e2)
     /// both come from 1/(r(r² + e2)). The density pass's diffusion term needs the second.
@@ -148,6 +240,50 @@ impl CubicSpline {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The two-lane kernel gives each lane the scalar function's values to the bit, over the
+    /// support (both pieces, the piece boundary q = 1, r = 0) and for lanes of either piece.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn two_lane_kernel_equals_the_scalar_kernel_bit_for_bit() {
+        use std::arch::x86_64::*;
+        let k = CubicSpline::new(0.375e-3);
+        let e2 = 0.01 * k.h * k.h;
+        let n = 4_001;
+        let r2s: Vec<f64> = (0..n)
+            .map(|i| k.support2() * i as f64 / n as f64)
+            .chain([
+                k.h * k.h,
+                k.h * k.h * (1.0 - 1e-15),
+                k.h * k.h * (1.0 + 1e-15),
+            ])
+            .collect();
+        let lanes = |v: __m128d| {
+            let mut o = [0.0; 2];
+            // SAFETY: `o` holds two f64; SSE2 is part of every x86-64 target.
+            unsafe { _mm_storeu_pd(o.as_mut_ptr(), v) };
+            o
+        };
+        for (a, &r2a) in r2s.iter().enumerate() {
+            // Pair each distance with one from the other end of the range: mixed pieces.
+            let r2b = r2s[r2s.len() - 1 - a];
+            // SAFETY: SSE2 is part of every x86-64 target.
+            let (w, f, inv) = unsafe { k.w_f_and_inv_x2(_mm_set_pd(r2b, r2a), e2) };
+            // SAFETY: as above.
+            let (w2, f2) = unsafe { k.w_and_f_x2(_mm_set_pd(r2b, r2a)) };
+            for (l, r2) in [r2a, r2b].into_iter().enumerate() {
+                let (sw, sf, sinv) = k.w_f_and_inv(r2, e2);
+                assert_eq!(lanes(w)[l].to_bits(), sw.to_bits(), "W at r² = {r2}");
+                assert_eq!(lanes(f)[l].to_bits(), sf.to_bits(), "f at r² = {r2}");
+                assert_eq!(lanes(inv)[l].to_bits(), sinv.to_bits(), "1/d at r² = {r2}");
+                let (sw, sf) = k.w_and_f(r2);
+                assert_eq!(lanes(w2)[l].to_bits(), sw.to_bits(), "W at r² = {r2}");
+                if r2 > 0.0 {
+                    assert_eq!(lanes(f2)[l].to_bits(), sf.to_bits(), "f at r² = {r2}");
+                }
+            }
+        }
+    }
 
     /// Σⱼ Vⱼ Wᵢⱼ = 1 on a full lattice (kernel normalisation), to 1 %: at h = 1.5 dx the M4
     /// kernel's lattice sum is 1.0034 (quadrature error), while a wrong normalisation constant

@@ -50,6 +50,8 @@ pub struct SimConfig {
     /// Steps between sorts of the particle table into cell order (0: never; see
     /// [`crate::systems::reorder`]).
     pub reorder_every: u64,
+    /// Pair sums in SSE2 lanes where the platform has them (`numerics.simd`).
+    pub simd: bool,
 }
 
 impl SimConfig {

@@ -306,6 +306,16 @@ pub struct Numerics {
     /// [`crate::systems::reorder`]). Results agree to round-off with any period.
     #[serde(default)]
     pub reorder_every: u64,
+    /// Evaluate the density and momentum pair sums two pairs at a time in SSE2 lanes
+    /// (x86-64; default on). The kernel values are the scalar code's to the bit; each row's
+    /// sum is added in two lanes, so results agree with `simd: false` to round-off (see
+    /// [`crate::systems::neighbors`]). Off: the scalar loops of earlier versions, bit for bit.
+    #[serde(default = "d_true")]
+    pub simd: bool,
+}
+
+fn d_true() -> bool {
+    true
 }
 
 fn d_h_over_dx() -> f64 {

@@ -286,6 +286,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         damage_coupled: nm.damage_coupling == crate::scene::DamageCoupling::Coupled,
         debris_damping: nm.debris_damping,
         reorder_every: nm.reorder_every,
+        simd: nm.simd && cfg!(target_arch = "x86_64"),
     });
     let columns = crate::systems::reorder::ParticleColumns::core(&mut world);
     world.insert_resource(columns);

@@ -24,6 +24,9 @@
 //! then use ρ before this step's density update, ρⁿ⁻¹ instead of ρⁿ: a relative change of
 //! dt·ρ̇/ρ (≈ 1e-5 in the ECAP scenes) in each weight, first order in dt like the scheme.
 //! With the correction on, the strain-rate system keeps its own pass with ρⁿ.
+//! With `numerics.simd` (default, x86-64) this fused pass takes the kept pairs two at a time
+//! in SSE2 lanes ([`lanes`]; the decision and its measurement are in
+//! [`crate::systems::neighbors`]).
 //!
 //! **Decision (speed)**: with the diffusion term, its 1/(r² + 0.01h²) and the kernel's 1/r
 //! come from one division per pair ([`crate::kernel::CubicSpline::w_f_and_inv`]), the values
@@ -72,6 +75,14 @@ pub fn density(
     pack(kin, part, den, &mut rec);
     let nl = &mut *nl;
     match (delta > 0.0, fuse) {
+        #[cfg(target_arch = "x86_64")]
+        (diff, true) if cfg.simd => {
+            if diff {
+                lanes::sums::<true>(nl, &rec, k, &mut scr);
+            } else {
+                lanes::sums::<false>(nl, &rec, k, &mut scr);
+            }
+        }
         (true, true) => sums::<true, true>(nl, &rec, k, &mut scr),
         (true, false) => sums::<true, false>(nl, &rec, k, &mut scr),
         (false, true) => sums::<false, true>(nl, &rec, k, &mut scr),
@@ -153,4 +164,162 @@ fn sums<const DIFF: bool, const GRAD: bool>(
             (w, f)
         },
     );
+}
+
+/// [`sums`] with the fused velocity gradient, the kept pairs of each row two at a time in
+/// the two f64 lanes of an SSE2 register (`numerics.simd`; see
+/// [`crate::systems::neighbors`]).
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    use crate::resources::{ActivePair, NeighborList};
+    use crate::systems::neighbors::{PairRec, PairScratch, pair_pass_compact_rows};
+    use std::arch::x86_64::*;
+
+    /// The continuity, velocity-gradient and (with `DIFF`) diffusion sums of every row.
+    pub fn sums<const DIFF: bool>(
+        nl: &mut NeighborList,
+        rec: &[PairRec],
+        k: crate::kernel::CubicSpline,
+        scr: &mut PairScratch<[f64; 6]>,
+    ) {
+        let eps2 = 0.01 * k.h * k.h;
+        pair_pass_compact_rows(
+            nl,
+            rec.len(),
+            scr,
+            |i| rec[i],
+            k.support2(),
+            |ri, j| (ri.x - rec[j].x).length_squared(),
+            // SAFETY: SSE2 is part of every x86-64 target (the baseline of the target).
+            |ri, row, ai, buf, lo| unsafe { row_sums::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) },
+        );
+    }
+
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    fn hi(v: __m128d) -> f64 {
+        _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))
+    }
+
+    /// One row's kept pairs (r² in `w` on entry, W and (dW/dr)/r on return): pairs two by
+    /// two, the odd last one by the scalar expressions. The kernel values are
+    /// [`crate::kernel::CubicSpline::w_f_and_inv`]'s to the bit and every term is the scalar
+    /// expression; i's sums are kept per lane and added at the row's end (the only change of
+    /// order), j's are added pair by pair.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the row's inputs, as the closure has them"
+    )]
+    fn row_sums<const DIFF: bool>(
+        ri: &PairRec,
+        rec: &[PairRec],
+        row: &mut [ActivePair],
+        k: crate::kernel::CubicSpline,
+        eps2: f64,
+        ai: &mut [f64; 6],
+        buf: &mut [[f64; 6]],
+        lo: usize,
+    ) {
+        let b = _mm_set1_pd;
+        let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
+        let (rhoi, mi, voli) = (b(ri.rho), ri.m, ri.vol);
+        let mut acc = [_mm_setzero_pd(); 6];
+        let n2 = row.len() / 2 * 2;
+        let (pairs, tail) = row.split_at_mut(n2);
+        for e in pairs.chunks_exact_mut(2) {
+            let (j1, j2) = (e[0].j as usize, e[1].j as usize);
+            let (d1, d2) = (&rec[j1], &rec[j2]);
+            let g2 = |a: f64, z: f64| _mm_set_pd(z, a);
+            let (w, f, inv_d) = if DIFF {
+                k.w_f_and_inv_x2(g2(e[0].w, e[1].w), eps2)
+            } else {
+                let (w, f) = k.w_and_f_x2(g2(e[0].w, e[1].w));
+                (w, f, _mm_setzero_pd())
+            };
+            let xx = _mm_sub_pd(xi, g2(d1.x.x, d2.x.x));
+            let xy = _mm_sub_pd(yi, g2(d1.x.y, d2.x.y));
+            let gx = _mm_mul_pd(xx, f);
+            let gy = _mm_mul_pd(xy, f);
+            let vx = _mm_sub_pd(vxi, g2(d1.v.x, d2.v.x));
+            let vy = _mm_sub_pd(vyi, g2(d1.v.y, d2.v.y));
+            let vg = _mm_add_pd(_mm_mul_pd(vx, gx), _mm_mul_pd(vy, gy));
+            let mj = g2(d1.m, d2.m);
+            let volj = g2(d1.vol, d2.vol);
+            acc[0] = _mm_add_pd(acc[0], _mm_mul_pd(mj, vg));
+            let o = [
+                _mm_mul_pd(vx, gx),
+                _mm_mul_pd(vx, gy),
+                _mm_mul_pd(vy, gx),
+                _mm_mul_pd(vy, gy),
+            ];
+            for c in 0..4 {
+                acc[2 + c] = _mm_sub_pd(acc[2 + c], _mm_mul_pd(volj, o[c]));
+            }
+            // Vⱼ ψᵢⱼ·∇ᵢW (see `sums`); zero without the diffusion term.
+            let t = if DIFF {
+                let xg = _mm_add_pd(_mm_mul_pd(xx, gx), _mm_mul_pd(xy, gy));
+                let t = _mm_mul_pd(
+                    _mm_mul_pd(
+                        _mm_mul_pd(b(-2.0), _mm_sub_pd(g2(d1.rho, d2.rho), rhoi)),
+                        xg,
+                    ),
+                    inv_d,
+                );
+                acc[1] = _mm_add_pd(acc[1], _mm_mul_pd(volj, t));
+                t
+            } else {
+                _mm_setzero_pd()
+            };
+            e[0].w = _mm_cvtsd_f64(w);
+            e[1].w = hi(w);
+            e[0].f = _mm_cvtsd_f64(f);
+            e[1].f = hi(f);
+            let lanes = [(j1, 0usize), (j2, 1usize)];
+            for (j, l) in lanes {
+                let pick = |v: __m128d| if l == 0 { _mm_cvtsd_f64(v) } else { hi(v) };
+                let bj = &mut buf[j - lo];
+                bj[0] += mi * pick(vg);
+                for c in 0..4 {
+                    bj[2 + c] -= voli * pick(o[c]);
+                }
+                if DIFF {
+                    bj[1] -= voli * pick(t);
+                }
+            }
+        }
+        for c in 0..6 {
+            ai[c] += _mm_cvtsd_f64(acc[c]) + hi(acc[c]);
+        }
+        for e in tail {
+            let j = e.j as usize;
+            let rj = &rec[j];
+            let (w, f, inv_d) = if DIFF {
+                k.w_f_and_inv(e.w, eps2)
+            } else {
+                let (w, f) = k.w_and_f(e.w);
+                (w, f, 0.0)
+            };
+            let xij = ri.x - rj.x;
+            let g = xij * f;
+            let vij = ri.v - rj.v;
+            let vg = vij.dot(g);
+            let aj = &mut buf[j - lo];
+            ai[0] += rj.m * vg;
+            aj[0] += ri.m * vg;
+            let o = [vij.x * g.x, vij.x * g.y, vij.y * g.x, vij.y * g.y];
+            for c in 0..4 {
+                ai[2 + c] -= rj.vol * o[c];
+                aj[2 + c] -= ri.vol * o[c];
+            }
+            if DIFF {
+                let t = -2.0 * (rj.rho - ri.rho) * xij.dot(g) * inv_d;
+                ai[1] += rj.vol * t;
+                aj[1] -= ri.vol * t;
+            }
+            e.w = w;
+            e.f = f;
+        }
+    }
 }

@@ -17,7 +17,10 @@
 //! viscosity term, needed by both (17) and (18), is computed once per pair, and each pair is
 //! visited once ([`crate::systems::neighbors::pair_pass`]): the bracket of (17) is symmetric
 //! and ∇ⱼWⱼᵢ = −∇ᵢWᵢⱼ, so j receives −mᵢ/mⱼ times i's force term, and the same energy term
-//! weighted by mᵢ.
+//! weighted by mᵢ. With `numerics.simd` (default, x86-64) the stored pairs go two at a time
+//! through SSE2 lanes ([`lanes`]; the decision and its measurement are in
+//! [`crate::systems::neighbors`]); the scalar [`pair_terms`] serves the rest (`simd: false`,
+//! other platforms, artificial-stress exponents other than 4, a lone momentum system).
 //!
 //! **Kernel-gradient correction** (`numerics.gradient_correction`): the strain-rate system
 //! then measures the velocity gradient with the corrected kernel gradient ∇̃ᵢWᵢⱼ = Cᵢ∇ᵢWᵢⱼ,
@@ -47,7 +50,9 @@ use crate::components::{
 };
 use crate::particle_table;
 use crate::resources::{NeighborList, SimConfig};
-use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active};
+use crate::systems::neighbors::{
+    PairScratch, pair_finish, pair_pass, pair_pass_active, pair_pass_active_rows,
+};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -165,6 +170,7 @@ pub fn momentum(
         beta: cfg.beta,
         inv_wdx: 1.0 / cfg.w_dx,
         art_n: cfg.art_n,
+        simd: cfg.simd,
     };
     // powf costs tens of ns per pair; the usual n = 4 is two squarings.
     // The density pass of this step stored the kernel values; a schedule without it (or a
@@ -210,6 +216,8 @@ struct PairConst {
     beta: f64,
     inv_wdx: f64,
     art_n: f64,
+    /// The stored pairs in SSE2 lanes ([`lanes`]).
+    simd: bool,
 }
 
 /// Per particle [a_x, a_y, Σ energy term] over its pairs: with `STORED`, the pairs inside the
@@ -222,6 +230,18 @@ fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
     c: &PairConst,
     scr: &mut PairScratch<[f64; 3]>,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if STORED && c.simd && (!ART || POW4) {
+        pair_pass_active_rows(
+            nl,
+            pd.len(),
+            scr,
+            |i| &pd[i],
+            // SAFETY: SSE2 is part of every x86-64 target (the baseline of the target).
+            |&di, row, ai, buf, lo| unsafe { lanes::row::<ART>(di, pd, row, c, ai, buf, lo) },
+        );
+        return;
+    }
     if STORED {
         pair_pass_active(
             nl,
@@ -303,5 +323,117 @@ fn pair_terms<const ART: bool, const POW4: bool>(
         aj[0] -= mi * fx;
         aj[1] -= mi * fy;
         aj[2] += mi * e;
+    }
+}
+
+/// The stored-pair loop of [`pair_terms`] two pairs at a time, in the two f64 lanes of an
+/// SSE2 register (see the module doc).
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    use super::{PairConst, PairData, pair_terms};
+    use crate::resources::ActivePair;
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    fn hi(v: __m128d) -> f64 {
+        _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))
+    }
+
+    /// [`pair_terms`] over one row's stored pairs (`ART`: with the artificial stress, n = 4):
+    /// pairs two by two, the odd last one by the scalar code. Each lane computes a pair's
+    /// terms with the scalar expressions; i's sums are kept per lane and added at the row's
+    /// end (the only change of order), j's are added pair by pair.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub fn row<const ART: bool>(
+        di: &PairData,
+        pd: &[PairData],
+        row: &[ActivePair],
+        c: &PairConst,
+        ai: &mut [f64; 3],
+        buf: &mut [[f64; 3]],
+        lo: usize,
+    ) {
+        let b = _mm_set1_pd;
+        let (s0, s1, s2, s3) = (b(di.s[0]), b(di.s[1]), b(di.s[2]), b(di.s[3]));
+        let (r0, r1, r2, r3) = (b(di.art[0]), b(di.art[1]), b(di.art[2]), b(di.art[3]));
+        let (xi, yi, vxi, vyi) = (b(di.x.x), b(di.x.y), b(di.v.x), b(di.v.y));
+        let (rhoi, c0i, pi) = (b(di.rho), b(di.c0), b(di.p));
+        let half = b(0.5);
+        let h = b(c.h);
+        let eps = b(0.01 * c.h * c.h);
+        let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
+        let mi = di.mass;
+        let (mut ax, mut ay, mut ae) = (_mm_setzero_pd(), _mm_setzero_pd(), _mm_setzero_pd());
+        let mut it = row.chunks_exact(2);
+        for e in &mut it {
+            let (j1, j2) = (e[0].j as usize, e[1].j as usize);
+            let (d1, d2) = (&pd[j1], &pd[j2]);
+            let g = |a: f64, z: f64| _mm_set_pd(z, a);
+            let w = g(e[0].w, e[1].w);
+            let f = g(e[0].f, e[1].f);
+            let xx = _mm_sub_pd(xi, g(d1.x.x, d2.x.x));
+            let xy = _mm_sub_pd(yi, g(d1.x.y, d2.x.y));
+            let gx = _mm_mul_pd(xx, f);
+            let gy = _mm_mul_pd(xy, f);
+            // (Sᵢ + Sⱼ) + fⁿ(R̃ᵢ + R̃ⱼ), fⁿ = (W/W(dx))⁴ as two squarings.
+            let x = _mm_mul_pd(w, iw);
+            let x2 = _mm_mul_pd(x, x);
+            let f4 = _mm_mul_pd(x2, x2);
+            let t = |si: __m128d, a: f64, z: f64, ri: __m128d, ra: f64, rz: f64| {
+                let s = _mm_add_pd(si, g(a, z));
+                if ART {
+                    _mm_add_pd(s, _mm_mul_pd(f4, _mm_add_pd(ri, g(ra, rz))))
+                } else {
+                    s
+                }
+            };
+            let mut sxx = t(s0, d1.s[0], d2.s[0], r0, d1.art[0], d2.art[0]);
+            let sxy = t(s1, d1.s[1], d2.s[1], r1, d1.art[1], d2.art[1]);
+            let syx = t(s2, d1.s[2], d2.s[2], r2, d1.art[2], d2.art[2]);
+            let mut syy = t(s3, d1.s[3], d2.s[3], r3, d1.art[3], d2.art[3]);
+            let vx = _mm_sub_pd(vxi, g(d1.v.x, d2.v.x));
+            let vy = _mm_sub_pd(vyi, g(d1.v.y, d2.v.y));
+            // Viscosity, as `super::viscosity`.
+            let vdx = _mm_add_pd(_mm_mul_pd(vx, xx), _mm_mul_pd(vy, xy));
+            let d = _mm_add_pd(_mm_add_pd(_mm_mul_pd(xx, xx), _mm_mul_pd(xy, xy)), eps);
+            let hv = _mm_mul_pd(h, vdx);
+            let cm = _mm_mul_pd(half, _mm_add_pd(c0i, g(d1.c0, d2.c0)));
+            let rm = _mm_mul_pd(half, _mm_add_pd(rhoi, g(d1.rho, d2.rho)));
+            let num = _mm_mul_pd(
+                hv,
+                _mm_sub_pd(_mm_mul_pd(beta, hv), _mm_mul_pd(_mm_mul_pd(alpha, cm), d)),
+            );
+            let pv = _mm_div_pd(num, _mm_mul_pd(_mm_mul_pd(d, d), rm));
+            let pv = _mm_and_pd(_mm_cmplt_pd(vdx, _mm_setzero_pd()), pv);
+            sxx = _mm_sub_pd(sxx, pv);
+            syy = _mm_sub_pd(syy, pv);
+            let fx = _mm_add_pd(_mm_mul_pd(sxx, gx), _mm_mul_pd(sxy, gy));
+            let fy = _mm_add_pd(_mm_mul_pd(syx, gx), _mm_mul_pd(syy, gy));
+            let en = _mm_mul_pd(
+                _mm_add_pd(_mm_add_pd(pi, g(d1.p, d2.p)), pv),
+                _mm_add_pd(_mm_mul_pd(vx, gx), _mm_mul_pd(vy, gy)),
+            );
+            let mj = g(d1.mass, d2.mass);
+            ax = _mm_add_pd(ax, _mm_mul_pd(mj, fx));
+            ay = _mm_add_pd(ay, _mm_mul_pd(mj, fy));
+            ae = _mm_add_pd(ae, _mm_mul_pd(mj, en));
+            let b1 = &mut buf[j1 - lo];
+            b1[0] -= mi * _mm_cvtsd_f64(fx);
+            b1[1] -= mi * _mm_cvtsd_f64(fy);
+            b1[2] += mi * _mm_cvtsd_f64(en);
+            let b2 = &mut buf[j2 - lo];
+            b2[0] -= mi * hi(fx);
+            b2[1] -= mi * hi(fy);
+            b2[2] += mi * hi(en);
+        }
+        ai[0] += _mm_cvtsd_f64(ax) + hi(ax);
+        ai[1] += _mm_cvtsd_f64(ay) + hi(ay);
+        ai[2] += _mm_cvtsd_f64(ae) + hi(ae);
+        for e in it.remainder() {
+            let j = e.j as usize;
+            pair_terms::<ART, true>(di, &pd[j], e.w, e.f, c, ai, &mut buf[j - lo]);
+        }
     }
 }

@@ -19,6 +19,31 @@
 //! [`pair_finish`] adds the buffers that cover a particle. Blocks do not depend on the
 //! thread count, so the sums (and the run) are the same on any number of threads.
 //!
+//! **Decision (speed): two pairs at a time in SSE2 lanes** (`numerics.simd`, default on
+//! x86-64). The density pass's arithmetic on the pairs inside the support and the momentum
+//! pass take a row's kept pairs two by two ([`pair_pass_compact_rows`],
+//! [`pair_pass_active_rows`]): each of the two f64 lanes of an SSE2 register computes one
+//! pair with the scalar code's expressions (both spline pieces, one selected; the kernel
+//! values equal the scalar ones to the bit, `kernel::tests`), the neighbours' fields are
+//! loaded lane by lane straight from their records (no staging arrays), i's sums are kept per
+//! lane and added at the row's end, and j's are added pair by pair as before; an odd last
+//! pair goes through the scalar code. So the only change is the order in which a row's own
+//! sum is added: results agree with `simd: false` to round-off (tests/simd.rs: segal, 6,000
+//! steps, positions within 10⁻¹⁵ m), and `simd: false` is the scalar code of earlier
+//! versions to the bit (fe_can at dx = 0.5 mm to t = 0.6 ms, 17,018 steps, 70 failed
+//! particles: series and frames byte-equal with the previous build). SSE2 is the baseline of
+//! every x86-64 processor, so every x86-64 machine gives the same bits (wider AVX lanes
+//! would make the bits depend on the node a cluster job lands on). The pairs are
+//! instruction-bound, not memory-bound (a 16-byte instead of 24-byte stored pair changed
+//! nothing: whole process 1.008×): the lanes halve the arithmetic instructions. Measured in
+//! one process, scalar (B) against lanes (A), `from_frame ... 2000 --set
+//! numerics.damage_coupling=Uncoupled --ab numerics.simd=false`, median blocks of 50 steps:
+//! from fe_can's state at t = 1.82 ms on 2 threads, whole step 1.197× (density 1.287×,
+//! momentum 1.320×), on 1 thread 1.239×; from the start of the stroke 1.159× and 1.164×
+//! (density 1.09×: there the lattice makes the scalar piece test predictable, and the lanes
+//! compute both pieces). Earlier attempts with lanes of 4 or 8 gathered through arrays were
+//! no faster (ninth and sixth sessions, docs/performance-log.md).
+//!
 //! SPH pairs are only formed within one body and between valid particles (physics.md §2.1);
 //! each particle also lists the boundary particles within the list radius for the penalty
 //! contact, the valid particles of other bodies for body contact, and the repulsion
@@ -576,6 +601,34 @@ pub fn pair_pass_compact<T, I, P, D, F>(
     D: Fn(&I, usize) -> f64 + Sync,
     F: Fn(&I, usize, f64, &mut T, &mut T) -> (f64, f64) + Sync,
 {
+    pair_pass_compact_rows(nl, n, scr, pre, r2max, dist2, |d, kept, a, buf, lo| {
+        for e in kept {
+            let j = e.j as usize;
+            let (w, f) = pair(d, j, e.w, a, &mut buf[j - lo]);
+            e.w = w;
+            e.f = f;
+        }
+    });
+}
+
+/// [`pair_pass_compact`] with each row's kept pairs handed over at once, for loops that take
+/// them several at a time: `row(&pre_i, kept, sum_i, buf, lo)`, where `kept` holds the row's
+/// pairs inside the support with r² in `w`, to be replaced by W and (dW/dr)/r, and
+/// particle `j`'s sum is `buf[j - lo]`.
+pub fn pair_pass_compact_rows<T, I, P, D, F>(
+    nl: &mut NeighborList,
+    n: usize,
+    scr: &mut PairScratch<T>,
+    pre: P,
+    r2max: f64,
+    dist2: D,
+    row: F,
+) where
+    T: Accum,
+    P: Fn(usize) -> I + Sync,
+    D: Fn(&I, usize) -> f64 + Sync,
+    F: Fn(&I, &mut [ActivePair], &mut T, &mut [T], usize) + Sync,
+{
     blocks(nl, n, scr);
     let (start, pairs) = (&nl.start, &nl.pairs);
     nl.active.resize(pairs.len(), ActivePair::default());
@@ -593,22 +646,17 @@ pub fn pair_pass_compact<T, I, P, D, F>(
         let d = pre(i);
         let base = start[lo] as usize;
         let (p0, p1) = (start[i] as usize, start[i + 1] as usize);
-        let row = &mut out[p0 - base..p1 - base];
-        // Compaction: k ≤ the pairs visited before this one < row.len(); a pair outside
+        let kept = &mut out[p0 - base..p1 - base];
+        // Compaction: k ≤ the pairs visited before this one < kept.len(); a pair outside
         // the support is overwritten by the next one or left past the count. r² waits in w.
         let mut k = 0;
         for &j in &pairs[p0..p1] {
             let r2 = dist2(&d, j as usize);
-            row[k] = ActivePair { w: r2, f: 0.0, j };
+            kept[k] = ActivePair { w: r2, f: 0.0, j };
             k += (r2 < r2max) as usize;
         }
         count[i - lo] = k as u32;
-        for e in &mut row[..k] {
-            let j = e.j as usize;
-            let (w, f) = pair(&d, j, e.w, a, &mut buf[j - lo]);
-            e.w = w;
-            e.f = f;
-        }
+        row(&d, &mut kept[..k], a, buf, lo);
     });
     nl.active_fresh = true;
 }
@@ -626,6 +674,28 @@ pub fn pair_pass_active<T, I, P, F>(
     P: Fn(usize) -> I + Sync,
     F: Fn(&I, usize, f64, f64, &mut T, &mut T) + Sync,
 {
+    pair_pass_active_rows(nl, n, scr, pre, |d, kept, a, buf, lo| {
+        for e in kept {
+            let j = e.j as usize;
+            pair(d, j, e.w, e.f, a, &mut buf[j - lo]);
+        }
+    });
+}
+
+/// [`pair_pass_active`] with each row's kept pairs handed over at once, for loops that take
+/// them several at a time: `row(&pre_i, kept, sum_i, buf, lo)`, particle `j`'s sum being
+/// `buf[j - lo]`.
+pub fn pair_pass_active_rows<T, I, P, F>(
+    nl: &NeighborList,
+    n: usize,
+    scr: &mut PairScratch<T>,
+    pre: P,
+    row: F,
+) where
+    T: Accum,
+    P: Fn(usize) -> I + Sync,
+    F: Fn(&I, &[ActivePair], &mut T, &mut [T], usize) + Sync,
+{
     assert!(
         nl.active_fresh && nl.active_count.len() == n,
         "the pairs inside the support are not found for this step"
@@ -636,10 +706,7 @@ pub fn pair_pass_active<T, I, P, F>(
     for_each_block(scr, extras, |i, lo, _, a, buf| {
         let d = pre(i);
         let p0 = start[i] as usize;
-        for e in &active[p0..p0 + count[i] as usize] {
-            let j = e.j as usize;
-            pair(&d, j, e.w, e.f, a, &mut buf[j - lo]);
-        }
+        row(&d, &active[p0..p0 + count[i] as usize], a, buf, lo);
     });
 }
 

@@ -448,6 +448,7 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         damage_coupled,
         dt_collapse_fraction: 1e-3,
         reorder_every: 0,
+        simd: true,
     });
 }
 

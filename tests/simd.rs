@@ -1,0 +1,77 @@
+//! The pair sums in SSE2 lanes (`numerics.simd`, the default on x86-64): a run agrees with the
+//! scalar loops' run to round-off, particle by particle, with and without the density
+//! diffusion (the two forms of the density pass's lanes) and the artificial stress (the two
+//! forms of the momentum pass's). The kernel values themselves are
+//! the scalar ones to the bit (`kernel::tests`).
+
+mod common;
+
+use ecap_ecs::Simulation;
+use ecap_ecs::resources::SimConfig;
+
+fn segal(simd: &str, diffusion: &str, art_eps: &str) -> Simulation {
+    let ls = common::load(
+        "verification/segal.ron",
+        &[
+            ("numerics.dx", "0.001"),
+            ("numerics.density_diffusion", diffusion),
+            ("numerics.art_stress_eps", art_eps),
+            ("numerics.simd", simd),
+        ],
+    );
+    Simulation::new(ls)
+}
+
+/// Segal at dx = 1 mm (500 particles), 6,000 steps (into the punch's ramp, the billet
+/// compressed against the die), lanes against scalar loops: every particle's position within
+/// 1e-9 dx and velocity within 1e-9 of the largest speed. The lanes change only the order in
+/// which a row's own sum is added, so the runs differ in the last bits and no more; on
+/// x86-64 they must differ (the lanes ran).
+fn lanes_agree_with_scalar(diffusion: &str, art_eps: &str) {
+    let steps = 6_000;
+    let mut a = segal("false", diffusion, art_eps);
+    let mut b = segal("true", diffusion, art_eps);
+    assert!(!a.world.resource::<SimConfig>().simd);
+    assert_eq!(
+        b.world.resource::<SimConfig>().simd,
+        cfg!(target_arch = "x86_64")
+    );
+    for _ in 0..steps {
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    let (sa, sb) = (a.state(), b.state());
+    assert_eq!(sa.id, sb.id);
+    let dx = 0.001;
+    let vmax = sa.v.iter().map(|v| v.length()).fold(0.0, f64::max);
+    assert!(vmax > 1.0, "nothing moved: |v|max = {vmax}");
+    let dxmax = (0..sa.x.len())
+        .map(|i| (sa.x[i] - sb.x[i]).length())
+        .fold(0.0, f64::max);
+    let dvmax = (0..sa.v.len())
+        .map(|i| (sa.v[i] - sb.v[i]).length())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "δ = {diffusion}, ε = {art_eps}: max |Δx| {dxmax:.2e} m, max |Δv| {dvmax:.2e} of {vmax:.3} m/s"
+    );
+    assert!(dxmax < 1e-9 * dx, "positions differ by {dxmax} m");
+    assert!(
+        dvmax < 1e-9 * vmax,
+        "velocities differ by {dvmax} of {vmax} m/s"
+    );
+    if cfg!(target_arch = "x86_64") {
+        assert!(dvmax > 0.0, "the lanes' run is the scalar run to the bit");
+    }
+}
+
+/// The shipped segal numerics: no diffusion, artificial stress on.
+#[test]
+fn lanes_agree_with_scalar_loops_without_diffusion() {
+    lanes_agree_with_scalar("0", "0.3");
+}
+
+/// The damage scenes' diffusion (δ = 0.1), and the momentum lanes without artificial stress.
+#[test]
+fn lanes_agree_with_scalar_loops_with_diffusion_without_artificial_stress() {
+    lanes_agree_with_scalar("0.1", "0");
+}
