@@ -50,9 +50,9 @@ use crate::components::{
 };
 use crate::particle_table;
 use crate::resources::{NeighborList, SimConfig};
-use crate::systems::neighbors::{
-    PairScratch, pair_finish, pair_pass, pair_pass_active, pair_pass_active_rows,
-};
+#[cfg(target_arch = "x86_64")]
+use crate::systems::neighbors::pair_pass_active_rows;
+use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -217,6 +217,10 @@ struct PairConst {
     inv_wdx: f64,
     art_n: f64,
     /// The stored pairs in SSE2 lanes ([`lanes`]).
+    #[cfg_attr(
+        not(target_arch = "x86_64"),
+        expect(dead_code, reason = "x86-64 lanes only")
+    )]
     simd: bool,
 }
 

@@ -122,14 +122,15 @@ pub fn repulsion(
     let dx2 = cfg.dx * cfg.dx;
     // 2ζω / c_L with ω = √k c_L/dx, the spring's angular frequency.
     let damp = 2.0 * cfg.debris_damping * k.sqrt() / cfg.dx;
-    let pair = |xij: DVec2, vij: DVec2, cl: f64, r0: f64| -> Option<DVec2> {
+    // `apart`: the direction of xᵢⱼ for coincident points, which have none of their own;
+    // the two particles of a pair must be given opposite ones (see the debris–debris loop).
+    let pair = |xij: DVec2, vij: DVec2, cl: f64, r0: f64, apart: DVec2| -> Option<DVec2> {
         let r2 = xij.length_squared();
         if r2 >= r0 * r0 {
             return None;
         }
         let r = r2.sqrt();
-        // Coincident points have no direction; any fixed one separates them.
-        let dir = if r > 0.0 { xij / r } else { DVec2::X };
+        let dir = if r > 0.0 { xij / r } else { apart };
         // Stiffness k c_L²/dx² whatever r₀: a shorter contact distance must not make the
         // spring stiffer (ω dt would approach the leap-frog limit 2 at r₀ ≈ 0.3 dx). The
         // dashpot acts along the normal; the total never pulls (no cohesion).
@@ -161,7 +162,9 @@ pub fn repulsion(
         if dmg[i].valid {
             for &j in row {
                 let j = j as usize;
-                if let Some(f) = pair(xi - kin[j].x, vi - kin[j].v, mat[i].cl, r0_of(j)) {
+                // The reaction below evaluates the same xᵢⱼ (valid minus invalid), so one
+                // fixed direction for coincident points is antisymmetric already.
+                if let Some(f) = pair(xi - kin[j].x, vi - kin[j].v, mat[i].cl, r0_of(j), DVec2::X) {
                     a += f;
                 }
             }
@@ -173,13 +176,21 @@ pub fn repulsion(
                     if part[j].fixed {
                         continue;
                     }
-                    if let Some(f) = pair(kin[j].x - xi, kin[j].v - vi, mat[j].cl, r0_of(i)) {
+                    if let Some(f) =
+                        pair(kin[j].x - xi, kin[j].v - vi, mat[j].cl, r0_of(i), DVec2::X)
+                    {
                         a -= (part[j].mass / mi) * f;
                     }
                 } else {
                     let cl = mat[i].cl.min(mat[j].cl);
-                    if let Some(f) = pair(xi - kin[j].x, vi - kin[j].v, cl, r0_of(i).min(r0_of(j)))
-                    {
+                    // Each of the pair evaluates its own xᵢⱼ: coincident debris is pushed
+                    // apart along ±x by row order. (One direction for both, as before, pushed
+                    // them together along +x, the force never relaxing while they coincide:
+                    // three coincident can particles of al_can reached 12 km/s in a few
+                    // steps and sprayed 322 particles out at over 1 km/s.)
+                    let apart = if i < j { DVec2::X } else { -DVec2::X };
+                    let r0 = r0_of(i).min(r0_of(j));
+                    if let Some(f) = pair(xi - kin[j].x, vi - kin[j].v, cl, r0, apart) {
                         let mj = part[j].mass;
                         a += (mj / (mi + mj)) * f;
                     }

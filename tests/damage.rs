@@ -513,6 +513,42 @@ fn repulsion_pushes_valid_particles_within_r0_only() {
     assert!((a[0] - r).length() < 1e-9 * r.length(), "{} vs {r}", a[0]);
 }
 
+/// Coincident debris (three invalid particles at one point, e.g. pressed onto one spot of a
+/// wall) is pushed apart with no net force: the accelerations weighted by mass sum to zero,
+/// the outer two move in opposite directions. Before, every particle of such a clump took the
+/// same direction for the pair and the clump accelerated as one, by ≈ 2.5 km/s per step at
+/// the paper's resolution (al_can: three can particles at 12 km/s).
+#[test]
+fn coincident_debris_is_pushed_apart_without_net_force() {
+    let dx = 2.5e-4;
+    let mut world = repulsion_world(dx);
+    let spec = lookup("pure_mg_calibrated").unwrap();
+    let x0 = DVec2::new(0.01, 0.02);
+    for k in 0..3u32 {
+        let mut b = bundle(k, 0, &spec, x0, DVec2::ZERO);
+        b.damage.valid = false;
+        b.particle.mass *= 1.0 + f64::from(k);
+        world.spawn(b);
+    }
+    repulsion_schedule().run(&mut world);
+    let a = accelerations(&mut world);
+    let mut q = world.query::<&Particle>();
+    let mut m: Vec<(u32, f64)> = q.iter(&world).map(|p| (p.id, p.mass)).collect();
+    m.sort_by_key(|x| x.0);
+    let net: DVec2 = (0..3).map(|k| m[k].1 * a[k]).sum();
+    let scale = (0..3).map(|k| m[k].1 * a[k].length()).fold(0.0, f64::max);
+    assert!(scale > 0.0, "coincident debris felt nothing");
+    assert!(
+        net.length() < 1e-12 * scale,
+        "net force {net} against {scale} (accelerations {a:?})"
+    );
+    let (first, last) = (a[0], a[2]);
+    assert!(
+        first.dot(last) < 0.0,
+        "{first} and {last} point the same way"
+    );
+}
+
 /// Debris that failed closer than dx to a neighbour keeps that distance as its contact
 /// distance: a valid particle beyond it feels nothing, one inside it feels the law with the
 /// shorter r₀ and the usual stiffness (the spring is born unloaded).
