@@ -1,6 +1,14 @@
 //! Blow-up detection after each step: a non-finite position, velocity, density or stress, a
-//! density outside (0.2, 5)·ρ₀, or a valid particle leaving the domain stops the run with a
+//! density outside (0.2, 5)·ρ₀, a valid particle leaving the domain, or any particle (debris
+//! too) moving faster than its material's longitudinal wave speed c_L stops the run with a
 //! diagnostic naming the step, time, particle, body and quantity.
+//!
+//! **Decision (speed limit)**: nothing in these runs moves near c_L (ECAP punches at
+//! 10–20 m/s; debris leaves the exit at tens of m/s; the flyer plate hits at 10 m/s), so a
+//! particle faster than c_L is a blown-up solution. Before this check a debris clump that a
+//! fault in the repulsion drove to 12 km/s (al_can, fifteenth session) did not stop the run:
+//! debris may leave the domain, so it flew on, and the lists were rebuilt every step over an
+//! ever larger box — the run went on for hours instead of stopping with its reason.
 
 use crate::components::{Damage, Density, Kinematics, Material, Particle, Stress};
 use crate::particle_table;
@@ -41,6 +49,7 @@ pub fn diagnostics(
                 && k.v.is_finite()
                 && den[i].rho.is_finite()
                 && st[i].tau.iter().all(|t| t.is_finite()))
+                || k.v.length_squared() > mat[i].cl * mat[i].cl
                 || (dmg[i].valid
                     && (den[i].rho < 0.2 * mat[i].rho0
                         || den[i].rho > 5.0 * mat[i].rho0
@@ -60,6 +69,21 @@ pub fn diagnostics(
             ("rho", den[i].rho, "density is not finite".to_string())
         } else if !st[i].tau.iter().all(|t| t.is_finite()) {
             ("tau", st[i].seq, "stress is not finite".to_string())
+        } else if k.v.length_squared() > mat[i].cl * mat[i].cl {
+            (
+                "v",
+                k.v.length(),
+                format!(
+                    "speed {:.4e} m/s exceeds the longitudinal wave speed c_L = {:.4e} m/s of its material{}",
+                    k.v.length(),
+                    mat[i].cl,
+                    if dmg[i].valid {
+                        ""
+                    } else {
+                        " (an invalid particle)"
+                    }
+                ),
+            )
         } else if den[i].rho < 0.2 * mat[i].rho0 || den[i].rho > 5.0 * mat[i].rho0 {
             (
                 "rho",

@@ -167,6 +167,34 @@ fn blow_up_names_step_particle_body_and_quantity() {
     assert!(e.message.contains("left the domain"), "{}", e.message);
 }
 
+/// A particle faster than its material's longitudinal wave speed stops the run (debris
+/// included, which may leave the domain): the diagnostic names the particle and quantity `v`.
+#[test]
+fn supersonic_particle_stops_the_run() {
+    use ecap_ecs::components::{Damage, Material, Particle};
+    let mut sim = block();
+    sim.step().expect("the free block steps cleanly");
+    let mut q = sim
+        .world
+        .query::<(&Particle, &Material, &mut Damage, &mut Kinematics)>();
+    for (p, m, mut d, mut k) in q.iter_mut(&mut sim.world) {
+        if p.id == 12 {
+            d.valid = false;
+            k.v = DVec2::new(1.5 * m.cl, 0.0);
+        }
+    }
+    let e = sim
+        .step()
+        .expect_err("a particle at 1.5 c_L must stop the run");
+    assert_eq!(e.particle, Some(12), "{e:?}");
+    assert_eq!(e.quantity, "v", "{e:?}");
+    assert!(
+        e.message.contains("longitudinal wave speed"),
+        "{}",
+        e.message
+    );
+}
+
 /// A non-finite density stops the run at the next step with a named particle and quantity.
 #[test]
 fn non_finite_state_stops_the_run() {
