@@ -101,73 +101,19 @@ impl CubicSpline {
         }
     }
 
-    /// [`Self::w_and_f`] for two pairs in the lanes of an SSE2 vector: both pieces computed
-    /// and the pair's one selected, with the scalar expressions, so each lane holds the
-    /// scalar function's values to the bit.
-    ///
-    /// # Safety
-    /// The processor must have SSE2, which every x86-64 processor has.
+    /// What both two-lane evaluations share, for two pairs at squared distances `r2`: r,
+    /// t = 2 − q, the inner-piece mask (q < 1), the selected W and the inner piece's
+    /// (dW/dr)/r, each with the scalar expressions (see [`Self::w_and_f_x2`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "sse2")]
     #[inline]
-    pub fn w_and_f_x2(
-        &self,
-        r2: std::arch::x86_64::__m128d,
-    ) -> (std::arch::x86_64::__m128d, std::arch::x86_64::__m128d) {
+    fn pieces_x2(&self, r2: x2::F64x2) -> [x2::F64x2; 5] {
         use std::arch::x86_64::*;
         let b = _mm_set1_pd;
         let r = _mm_sqrt_pd(r2);
         let q = _mm_mul_pd(r, b(self.inv_h));
         let s = self.sigma * self.inv_h;
         let inner = _mm_cmplt_pd(q, b(1.0));
-        let sel =
-            |m: __m128d, a: __m128d, z: __m128d| _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, z));
-        let w_in = _mm_mul_pd(
-            b(self.sigma),
-            _mm_add_pd(
-                _mm_sub_pd(b(1.0), _mm_mul_pd(_mm_mul_pd(b(1.5), q), q)),
-                _mm_mul_pd(_mm_mul_pd(_mm_mul_pd(b(0.75), q), q), q),
-            ),
-        );
-        let f_in = _mm_mul_pd(
-            _mm_mul_pd(b(s), _mm_add_pd(b(-3.0), _mm_mul_pd(b(2.25), q))),
-            b(self.inv_h),
-        );
-        let t = _mm_sub_pd(b(2.0), q);
-        let w_out = _mm_mul_pd(_mm_mul_pd(_mm_mul_pd(b(self.sigma * 0.25), t), t), t);
-        let f_out = _mm_div_pd(_mm_mul_pd(_mm_mul_pd(b(-s * 0.75), t), t), r);
-        (sel(inner, w_in, w_out), sel(inner, f_in, f_out))
-    }
-
-    /// [`Self::w_f_and_inv`] for two pairs in the lanes of an SSE2 vector: both spline
-    /// pieces computed and the pair's one selected, with the same expressions, so each lane
-    /// holds the scalar function's values to the bit.
-    ///
-    /// # Safety
-    /// The processor must have SSE2, which every x86-64 processor has.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    pub fn w_f_and_inv_x2(
-        &self,
-        r2: std::arch::x86_64::__m128d,
-        e2: f64,
-    ) -> (
-        std::arch::x86_64::__m128d,
-        std::arch::x86_64::__m128d,
-        std::arch::x86_64::__m128d,
-    ) {
-        use std::arch::x86_64::*;
-        let b = _mm_set1_pd;
-        let r = _mm_sqrt_pd(r2);
-        let q = _mm_mul_pd(r, b(self.inv_h));
-        let s = self.sigma * self.inv_h;
-        let d = _mm_add_pd(r2, b(e2));
-        let inner = _mm_cmplt_pd(q, b(1.0));
-        let sel =
-            |m: __m128d, a: __m128d, z: __m128d| _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, z));
-        // Inner piece: 1/d; outer piece: 1/(r d), from one division.
-        let inv = _mm_div_pd(b(1.0), sel(inner, d, _mm_mul_pd(r, d)));
         // σ(1 − 1.5q² + 0.75q³), multiplied in the scalar form's order.
         let w_in = _mm_mul_pd(
             b(self.sigma),
@@ -182,14 +128,50 @@ impl CubicSpline {
         );
         let t = _mm_sub_pd(b(2.0), q);
         let w_out = _mm_mul_pd(_mm_mul_pd(_mm_mul_pd(b(self.sigma * 0.25), t), t), t);
+        [r, t, inner, x2::select(inner, w_in, w_out), f_in]
+    }
+
+    /// [`Self::w_and_f`] for two pairs in the lanes of an SSE2 vector: both pieces computed
+    /// and the pair's one selected, with the scalar expressions, so each lane holds the
+    /// scalar function's values to the bit.
+    ///
+    /// # Safety
+    /// The processor must have SSE2, which every x86-64 processor has.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub fn w_and_f_x2(&self, r2: x2::F64x2) -> (x2::F64x2, x2::F64x2) {
+        use std::arch::x86_64::*;
+        let [r, t, inner, w, f_in] = self.pieces_x2(r2);
+        let s = self.sigma * self.inv_h;
+        let f_out = _mm_div_pd(_mm_mul_pd(_mm_mul_pd(_mm_set1_pd(-s * 0.75), t), t), r);
+        (w, x2::select(inner, f_in, f_out))
+    }
+
+    /// [`Self::w_f_and_inv`] for two pairs in the lanes of an SSE2 vector: both spline
+    /// pieces computed and the pair's one selected, with the same expressions, so each lane
+    /// holds the scalar function's values to the bit.
+    ///
+    /// # Safety
+    /// The processor must have SSE2, which every x86-64 processor has.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub fn w_f_and_inv_x2(&self, r2: x2::F64x2, e2: f64) -> (x2::F64x2, x2::F64x2, x2::F64x2) {
+        use std::arch::x86_64::*;
+        let [r, t, inner, w, f_in] = self.pieces_x2(r2);
+        let s = self.sigma * self.inv_h;
+        let d = _mm_add_pd(r2, _mm_set1_pd(e2));
+        // Inner piece: 1/d; outer piece: 1/(r d), from one division.
+        let inv = _mm_div_pd(_mm_set1_pd(1.0), x2::select(inner, d, _mm_mul_pd(r, d)));
         let f_out = _mm_mul_pd(
-            _mm_mul_pd(_mm_mul_pd(b(-s * 0.75), t), t),
+            _mm_mul_pd(_mm_mul_pd(_mm_set1_pd(-s * 0.75), t), t),
             _mm_mul_pd(d, inv),
         );
         (
-            sel(inner, w_in, w_out),
-            sel(inner, f_in, f_out),
-            sel(inner, inv, _mm_mul_pd(r, inv)),
+            w,
+            x2::select(inner, f_in, f_out),
+            x2::select(inner, inv, _mm_mul_pd(r, inv)),
         )
     }
 
@@ -234,6 +216,35 @@ impl CubicSpline {
             return DVec2::ZERO;
         }
         xij * (self.dw_dr(r) / r)
+    }
+}
+
+/// Helpers of the two-lane (SSE2) pair loops ([`crate::systems::neighbors`]).
+#[cfg(target_arch = "x86_64")]
+pub mod x2 {
+    use std::arch::x86_64::*;
+
+    /// Two f64 lanes.
+    pub type F64x2 = __m128d;
+
+    /// The upper lane.
+    ///
+    /// # Safety
+    /// The processor must have SSE2, which every x86-64 processor has.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub fn hi(v: F64x2) -> f64 {
+        _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))
+    }
+
+    /// Lane by lane, `a` where the mask `m` is set, else `z`.
+    ///
+    /// # Safety
+    /// The processor must have SSE2, which every x86-64 processor has.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub fn select(m: F64x2, a: F64x2, z: F64x2) -> F64x2 {
+        _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, z))
     }
 }
 

@@ -133,37 +133,48 @@ fn sums<const DIFF: bool, const GRAD: bool>(
         |i| rec[i],
         r2max,
         |ri, j| (ri.x - rec[j].x).length_squared(),
-        |ri, j, r2, ai, aj| {
-            let rj = &rec[j];
-            let xij = ri.x - rj.x;
-            let (w, f, inv_d) = if DIFF {
-                k.w_f_and_inv(r2, eps2)
-            } else {
-                let (w, f) = k.w_and_f(r2);
-                (w, f, 0.0)
-            };
-            let g = xij * f;
-            let vij = ri.v - rj.v;
-            let vg = vij.dot(g);
-            ai[0] += rj.m * vg;
-            aj[0] += ri.m * vg;
-            if GRAD {
-                let o = [vij.x * g.x, vij.x * g.y, vij.y * g.x, vij.y * g.y];
-                for c in 0..4 {
-                    ai[2 + c] -= rj.vol * o[c];
-                    aj[2 + c] -= ri.vol * o[c];
-                }
-            }
-            if DIFF {
-                // Vⱼ ψᵢⱼ·∇ᵢW = 2 Vⱼ (ρⱼ − ρᵢ) xⱼᵢ·∇ᵢW/(r² + 0.01h²); for j the same with
-                // i ↔ j, which flips the sign of (ρⱼ − ρᵢ) only.
-                let t = -2.0 * (rj.rho - ri.rho) * xij.dot(g) * inv_d;
-                ai[1] += rj.vol * t;
-                aj[1] -= ri.vol * t;
-            }
-            (w, f)
-        },
+        |ri, j, r2, ai, aj| pair_sums::<DIFF, GRAD>(ri, &rec[j], r2, k, eps2, ai, aj),
     );
+}
+
+/// One pair's terms of [`sums`], added to both particles' sums: r² in, (W, (dW/dr)/r) out.
+#[inline(always)]
+fn pair_sums<const DIFF: bool, const GRAD: bool>(
+    ri: &PairRec,
+    rj: &PairRec,
+    r2: f64,
+    k: crate::kernel::CubicSpline,
+    eps2: f64,
+    ai: &mut [f64; 6],
+    aj: &mut [f64; 6],
+) -> (f64, f64) {
+    let xij = ri.x - rj.x;
+    let (w, f, inv_d) = if DIFF {
+        k.w_f_and_inv(r2, eps2)
+    } else {
+        let (w, f) = k.w_and_f(r2);
+        (w, f, 0.0)
+    };
+    let g = xij * f;
+    let vij = ri.v - rj.v;
+    let vg = vij.dot(g);
+    ai[0] += rj.m * vg;
+    aj[0] += ri.m * vg;
+    if GRAD {
+        let o = [vij.x * g.x, vij.x * g.y, vij.y * g.x, vij.y * g.y];
+        for c in 0..4 {
+            ai[2 + c] -= rj.vol * o[c];
+            aj[2 + c] -= ri.vol * o[c];
+        }
+    }
+    if DIFF {
+        // Vⱼ ψᵢⱼ·∇ᵢW = 2 Vⱼ (ρⱼ − ρᵢ) xⱼᵢ·∇ᵢW/(r² + 0.01h²); for j the same with
+        // i ↔ j, which flips the sign of (ρⱼ − ρᵢ) only.
+        let t = -2.0 * (rj.rho - ri.rho) * xij.dot(g) * inv_d;
+        ai[1] += rj.vol * t;
+        aj[1] -= ri.vol * t;
+    }
+    (w, f)
 }
 
 /// [`sums`] with the fused velocity gradient, the kept pairs of each row two at a time in
@@ -171,6 +182,7 @@ fn sums<const DIFF: bool, const GRAD: bool>(
 /// [`crate::systems::neighbors`]).
 #[cfg(target_arch = "x86_64")]
 mod lanes {
+    use crate::kernel::x2::hi;
     use crate::resources::{ActivePair, NeighborList};
     use crate::systems::neighbors::{PairRec, PairScratch, pair_pass_compact_rows};
     use std::arch::x86_64::*;
@@ -193,12 +205,6 @@ mod lanes {
             // SAFETY: SSE2 is part of every x86-64 target (the baseline of the target).
             |ri, row, ai, buf, lo| unsafe { row_sums::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) },
         );
-    }
-
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn hi(v: __m128d) -> f64 {
-        _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))
     }
 
     /// One row's kept pairs (r² in `w` on entry, W and (dW/dr)/r on return): pairs two by
@@ -294,30 +300,8 @@ mod lanes {
         }
         for e in tail {
             let j = e.j as usize;
-            let rj = &rec[j];
-            let (w, f, inv_d) = if DIFF {
-                k.w_f_and_inv(e.w, eps2)
-            } else {
-                let (w, f) = k.w_and_f(e.w);
-                (w, f, 0.0)
-            };
-            let xij = ri.x - rj.x;
-            let g = xij * f;
-            let vij = ri.v - rj.v;
-            let vg = vij.dot(g);
-            let aj = &mut buf[j - lo];
-            ai[0] += rj.m * vg;
-            aj[0] += ri.m * vg;
-            let o = [vij.x * g.x, vij.x * g.y, vij.y * g.x, vij.y * g.y];
-            for c in 0..4 {
-                ai[2 + c] -= rj.vol * o[c];
-                aj[2 + c] -= ri.vol * o[c];
-            }
-            if DIFF {
-                let t = -2.0 * (rj.rho - ri.rho) * xij.dot(g) * inv_d;
-                ai[1] += rj.vol * t;
-                aj[1] -= ri.vol * t;
-            }
+            let (w, f) =
+                super::pair_sums::<DIFF, true>(ri, &rec[j], e.w, k, eps2, ai, &mut buf[j - lo]);
             e.w = w;
             e.f = f;
         }

@@ -335,14 +335,9 @@ fn pair_terms<const ART: bool, const POW4: bool>(
 #[cfg(target_arch = "x86_64")]
 mod lanes {
     use super::{PairConst, PairData, pair_terms};
+    use crate::kernel::x2::hi;
     use crate::resources::ActivePair;
     use std::arch::x86_64::*;
-
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn hi(v: __m128d) -> f64 {
-        _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))
-    }
 
     /// [`pair_terms`] over one row's stored pairs (`ART`: with the artificial stress, n = 4):
     /// pairs two by two, the odd last one by the scalar code. Each lane computes a pair's

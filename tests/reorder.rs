@@ -44,17 +44,10 @@ fn reordered_run_agrees_with_the_unsorted_run_by_id() {
         "the reorder left the table in id order"
     );
     let (sa, sb) = (a.state(), b.state());
-    assert_eq!(sa.id, sb.id);
     assert!(sb.id.is_sorted());
+    let (vmax, dxmax, dvmax) = common::state_difference(&sa, &sb);
     let dx = 0.001;
-    let vmax = sa.v.iter().map(|v| v.length()).fold(0.0, f64::max);
     assert!(vmax > 1.0, "nothing moved: |v|max = {vmax}");
-    let dxmax = (0..sa.x.len())
-        .map(|i| (sa.x[i] - sb.x[i]).length())
-        .fold(0.0, f64::max);
-    let dvmax = (0..sa.v.len())
-        .map(|i| (sa.v[i] - sb.v[i]).length())
-        .fold(0.0, f64::max);
     assert!(dxmax < 1e-9 * dx, "positions differ by {dxmax} m");
     assert!(
         dvmax < 1e-9 * vmax,

@@ -40,17 +40,9 @@ fn lanes_agree_with_scalar(diffusion: &str, art_eps: &str) {
         a.step().unwrap();
         b.step().unwrap();
     }
-    let (sa, sb) = (a.state(), b.state());
-    assert_eq!(sa.id, sb.id);
+    let (vmax, dxmax, dvmax) = common::state_difference(&a.state(), &b.state());
     let dx = 0.001;
-    let vmax = sa.v.iter().map(|v| v.length()).fold(0.0, f64::max);
     assert!(vmax > 1.0, "nothing moved: |v|max = {vmax}");
-    let dxmax = (0..sa.x.len())
-        .map(|i| (sa.x[i] - sb.x[i]).length())
-        .fold(0.0, f64::max);
-    let dvmax = (0..sa.v.len())
-        .map(|i| (sa.v[i] - sb.v[i]).length())
-        .fold(0.0, f64::max);
     eprintln!(
         "δ = {diffusion}, ε = {art_eps}: max |Δx| {dxmax:.2e} m, max |Δv| {dvmax:.2e} of {vmax:.3} m/s"
     );

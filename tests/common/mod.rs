@@ -21,3 +21,17 @@ pub fn load(rel: &str, overrides: &[(&str, &str)]) -> LoadedScene {
         .collect();
     load_str(&text, &p.display().to_string(), &ov).unwrap()
 }
+
+/// Two runs' states compared particle by particle (by id, which both must list alike): the
+/// largest speed of `a`, the largest position difference and the largest velocity difference.
+pub fn state_difference(a: &ecap_ecs::run::State, b: &ecap_ecs::run::State) -> (f64, f64, f64) {
+    assert_eq!(a.id, b.id);
+    let vmax = a.v.iter().map(|v| v.length()).fold(0.0, f64::max);
+    let dxmax = (0..a.x.len())
+        .map(|i| (a.x[i] - b.x[i]).length())
+        .fold(0.0, f64::max);
+    let dvmax = (0..a.v.len())
+        .map(|i| (a.v[i] - b.v[i]).length())
+        .fold(0.0, f64::max);
+    (vmax, dxmax, dvmax)
+}
