@@ -237,6 +237,16 @@ pub mod x2 {
         _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))
     }
 
+    /// Two f64 lanes holding `lo` (the first pair's value) and `hi` (the second's).
+    ///
+    /// # Safety
+    /// The processor must have SSE2, which every x86-64 processor has.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub fn pair(lo: f64, hi: f64) -> F64x2 {
+        _mm_set_pd(hi, lo)
+    }
+
     /// Lane by lane, `a` where the mask `m` is set, else `z`.
     ///
     /// # Safety

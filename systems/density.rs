@@ -182,7 +182,7 @@ fn pair_sums<const DIFF: bool, const GRAD: bool>(
 /// [`crate::systems::neighbors`]).
 #[cfg(target_arch = "x86_64")]
 mod lanes {
-    use crate::kernel::x2::hi;
+    use crate::kernel::x2::{hi, pair};
     use crate::resources::{ActivePair, NeighborList};
     use crate::systems::neighbors::{PairRec, PairScratch, pair_pass_compact_rows};
     use std::arch::x86_64::*;
@@ -237,22 +237,21 @@ mod lanes {
         for e in pairs.chunks_exact_mut(2) {
             let (j1, j2) = (e[0].j as usize, e[1].j as usize);
             let (d1, d2) = (&rec[j1], &rec[j2]);
-            let g2 = |a: f64, z: f64| _mm_set_pd(z, a);
             let (w, f, inv_d) = if DIFF {
-                k.w_f_and_inv_x2(g2(e[0].w, e[1].w), eps2)
+                k.w_f_and_inv_x2(pair(e[0].w, e[1].w), eps2)
             } else {
-                let (w, f) = k.w_and_f_x2(g2(e[0].w, e[1].w));
+                let (w, f) = k.w_and_f_x2(pair(e[0].w, e[1].w));
                 (w, f, _mm_setzero_pd())
             };
-            let xx = _mm_sub_pd(xi, g2(d1.x.x, d2.x.x));
-            let xy = _mm_sub_pd(yi, g2(d1.x.y, d2.x.y));
+            let xx = _mm_sub_pd(xi, pair(d1.x.x, d2.x.x));
+            let xy = _mm_sub_pd(yi, pair(d1.x.y, d2.x.y));
             let gx = _mm_mul_pd(xx, f);
             let gy = _mm_mul_pd(xy, f);
-            let vx = _mm_sub_pd(vxi, g2(d1.v.x, d2.v.x));
-            let vy = _mm_sub_pd(vyi, g2(d1.v.y, d2.v.y));
+            let vx = _mm_sub_pd(vxi, pair(d1.v.x, d2.v.x));
+            let vy = _mm_sub_pd(vyi, pair(d1.v.y, d2.v.y));
             let vg = _mm_add_pd(_mm_mul_pd(vx, gx), _mm_mul_pd(vy, gy));
-            let mj = g2(d1.m, d2.m);
-            let volj = g2(d1.vol, d2.vol);
+            let mj = pair(d1.m, d2.m);
+            let volj = pair(d1.vol, d2.vol);
             acc[0] = _mm_add_pd(acc[0], _mm_mul_pd(mj, vg));
             let o = [
                 _mm_mul_pd(vx, gx),
@@ -268,7 +267,7 @@ mod lanes {
                 let xg = _mm_add_pd(_mm_mul_pd(xx, gx), _mm_mul_pd(xy, gy));
                 let t = _mm_mul_pd(
                     _mm_mul_pd(
-                        _mm_mul_pd(b(-2.0), _mm_sub_pd(g2(d1.rho, d2.rho), rhoi)),
+                        _mm_mul_pd(b(-2.0), _mm_sub_pd(pair(d1.rho, d2.rho), rhoi)),
                         xg,
                     ),
                     inv_d,

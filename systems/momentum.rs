@@ -335,7 +335,7 @@ fn pair_terms<const ART: bool, const POW4: bool>(
 #[cfg(target_arch = "x86_64")]
 mod lanes {
     use super::{PairConst, PairData, pair_terms};
-    use crate::kernel::x2::hi;
+    use crate::kernel::x2::{hi, pair};
     use crate::resources::ActivePair;
     use std::arch::x86_64::*;
 
@@ -369,11 +369,10 @@ mod lanes {
         for e in &mut it {
             let (j1, j2) = (e[0].j as usize, e[1].j as usize);
             let (d1, d2) = (&pd[j1], &pd[j2]);
-            let g = |a: f64, z: f64| _mm_set_pd(z, a);
-            let w = g(e[0].w, e[1].w);
-            let f = g(e[0].f, e[1].f);
-            let xx = _mm_sub_pd(xi, g(d1.x.x, d2.x.x));
-            let xy = _mm_sub_pd(yi, g(d1.x.y, d2.x.y));
+            let w = pair(e[0].w, e[1].w);
+            let f = pair(e[0].f, e[1].f);
+            let xx = _mm_sub_pd(xi, pair(d1.x.x, d2.x.x));
+            let xy = _mm_sub_pd(yi, pair(d1.x.y, d2.x.y));
             let gx = _mm_mul_pd(xx, f);
             let gy = _mm_mul_pd(xy, f);
             // (Sᵢ + Sⱼ) + fⁿ(R̃ᵢ + R̃ⱼ), fⁿ = (W/W(dx))⁴ as two squarings.
@@ -381,9 +380,9 @@ mod lanes {
             let x2 = _mm_mul_pd(x, x);
             let f4 = _mm_mul_pd(x2, x2);
             let t = |si: __m128d, a: f64, z: f64, ri: __m128d, ra: f64, rz: f64| {
-                let s = _mm_add_pd(si, g(a, z));
+                let s = _mm_add_pd(si, pair(a, z));
                 if ART {
-                    _mm_add_pd(s, _mm_mul_pd(f4, _mm_add_pd(ri, g(ra, rz))))
+                    _mm_add_pd(s, _mm_mul_pd(f4, _mm_add_pd(ri, pair(ra, rz))))
                 } else {
                     s
                 }
@@ -392,14 +391,14 @@ mod lanes {
             let sxy = t(s1, d1.s[1], d2.s[1], r1, d1.art[1], d2.art[1]);
             let syx = t(s2, d1.s[2], d2.s[2], r2, d1.art[2], d2.art[2]);
             let mut syy = t(s3, d1.s[3], d2.s[3], r3, d1.art[3], d2.art[3]);
-            let vx = _mm_sub_pd(vxi, g(d1.v.x, d2.v.x));
-            let vy = _mm_sub_pd(vyi, g(d1.v.y, d2.v.y));
+            let vx = _mm_sub_pd(vxi, pair(d1.v.x, d2.v.x));
+            let vy = _mm_sub_pd(vyi, pair(d1.v.y, d2.v.y));
             // Viscosity, as `super::viscosity`.
             let vdx = _mm_add_pd(_mm_mul_pd(vx, xx), _mm_mul_pd(vy, xy));
             let d = _mm_add_pd(_mm_add_pd(_mm_mul_pd(xx, xx), _mm_mul_pd(xy, xy)), eps);
             let hv = _mm_mul_pd(h, vdx);
-            let cm = _mm_mul_pd(half, _mm_add_pd(c0i, g(d1.c0, d2.c0)));
-            let rm = _mm_mul_pd(half, _mm_add_pd(rhoi, g(d1.rho, d2.rho)));
+            let cm = _mm_mul_pd(half, _mm_add_pd(c0i, pair(d1.c0, d2.c0)));
+            let rm = _mm_mul_pd(half, _mm_add_pd(rhoi, pair(d1.rho, d2.rho)));
             let num = _mm_mul_pd(
                 hv,
                 _mm_sub_pd(_mm_mul_pd(beta, hv), _mm_mul_pd(_mm_mul_pd(alpha, cm), d)),
@@ -411,10 +410,10 @@ mod lanes {
             let fx = _mm_add_pd(_mm_mul_pd(sxx, gx), _mm_mul_pd(sxy, gy));
             let fy = _mm_add_pd(_mm_mul_pd(syx, gx), _mm_mul_pd(syy, gy));
             let en = _mm_mul_pd(
-                _mm_add_pd(_mm_add_pd(pi, g(d1.p, d2.p)), pv),
+                _mm_add_pd(_mm_add_pd(pi, pair(d1.p, d2.p)), pv),
                 _mm_add_pd(_mm_mul_pd(vx, gx), _mm_mul_pd(vy, gy)),
             );
-            let mj = g(d1.mass, d2.mass);
+            let mj = pair(d1.mass, d2.mass);
             ax = _mm_add_pd(ax, _mm_mul_pd(mj, fx));
             ay = _mm_add_pd(ay, _mm_mul_pd(mj, fy));
             ae = _mm_add_pd(ae, _mm_mul_pd(mj, en));
