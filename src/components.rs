@@ -77,7 +77,7 @@ pub struct StrainRate {
 }
 
 /// Deviatoric stress (with τ_zz tracked for plane strain), its rate and plastic state.
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug)]
 pub struct Stress {
     /// Deviatoric stress τ_xx, τ_yy, τ_zz, τ_xy, Pa.
     pub tau: [f64; 4],
@@ -94,6 +94,28 @@ pub struct Stress {
     pub eps_rate: f64,
     /// Gray–Monaghan–Swift artificial stress R_xx, R_yy, R_xy divided by ρ², (m/s)².
     pub art: [f64; 3],
+    /// The ε_p at which [`Self::hardening_pow`] was last computed (NaN: never).
+    pub hardening_at: f64,
+    /// max(ε_p, 0)ⁿ of the Johnson-Cook hardening at ε_p = [`Self::hardening_at`], kept so
+    /// that a particle whose ε_p did not change since its last plastic check does not pay
+    /// for the power again (the same value).
+    pub hardening_pow: f64,
+}
+
+impl Default for Stress {
+    fn default() -> Self {
+        Self {
+            tau: [0.0; 4],
+            dtau: [0.0; 4],
+            seq: 0.0,
+            eps_p: 0.0,
+            dep: 0.0,
+            eps_rate: 0.0,
+            art: [0.0; 3],
+            hardening_at: f64::NAN,
+            hardening_pow: 0.0,
+        }
+    }
 }
 
 /// Damage state and validity.

@@ -211,9 +211,22 @@ impl JohnsonCook {
     /// (ln 1 = 0: the same value).
     #[inline]
     pub fn yield_stress_at(&self, eps_p: f64, strain_rate: f64, damage: f64, thermal: f64) -> f64 {
+        self.yield_stress_pow(eps_p.max(0.0).powf(self.n), strain_rate, damage, thermal)
+    }
+
+    /// [`Self::yield_stress_at`] with the power max(ε_p, 0)ⁿ given (the constitutive system
+    /// keeps it per particle while ε_p does not change).
+    #[inline]
+    pub fn yield_stress_pow(
+        &self,
+        eps_pow: f64,
+        strain_rate: f64,
+        damage: f64,
+        thermal: f64,
+    ) -> f64 {
         let d = damage.clamp(0.0, 1.0);
         let intact = 1.0 - d;
-        let hardening = self.a + self.b * intact * eps_p.max(0.0).powf(self.n);
+        let hardening = self.a + self.b * intact * eps_pow;
         let ratio = intact * strain_rate / self.ref_strain_rate;
         let rate = if ratio > 1.0 {
             1.0 + self.c * ratio.ln()

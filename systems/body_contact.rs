@@ -128,7 +128,7 @@ pub fn body_contact(
     )>,
     nl: Res<NeighborList>,
     cfg: Res<SimConfig>,
-    mut normals: Local<Vec<DVec2>>,
+    mut scratch: Local<ContactScratch>,
 ) {
     let Some((kin, part, mat, den, dmg, mut acc)) = particle_table!(q) else {
         return;
@@ -143,12 +143,19 @@ pub fn body_contact(
     // Only the particles with contact candidates take part (a third of fe_can's): the
     // loops run over them alone, so the threads share the work that exists.
     let rows = &nl.cross_rows;
-    normals.clear();
+    let ContactScratch {
+        normals,
+        found,
+        close_rows,
+        forces,
+    } = &mut *scratch;
+    // Only the rows' entries are read (a candidate j of row i has i among its own
+    // candidates, so it is a row too), and every row's entry is written below: the other
+    // entries may keep stale values, and the vector is not cleared each step.
     normals.resize(kin.len(), DVec2::ZERO);
     // A normal is needed only where some other-body particle is within r₀ (the pair force is
     // zero beyond it, and a pair within r₀ is within r₀ for both sides).
-    let found: Vec<(DVec2, bool)> = rows
-        .par_iter()
+    rows.par_iter()
         .map(|&i| {
             let i = i as usize;
             let xi = kin[i].x;
@@ -162,22 +169,21 @@ pub fn body_contact(
                 (DVec2::ZERO, close)
             }
         })
-        .collect();
+        .collect_into_vec(found);
     // Only a row with a candidate within r₀ can feel a force (the pair force is zero
     // beyond r₀), so the force loop runs over those rows alone: `from_frame`, 2 threads,
     // 1,500 steps, in turn: 0.061–0.081 → 0.045–0.063 ms per step from fe_can's state at
     // t = 2.2 ms, 0.120–0.138 → 0.100–0.132 ms from the start; the same bits.
-    let mut close_rows = Vec::with_capacity(rows.len());
-    for (&i, (n, close)) in rows.iter().zip(found) {
+    close_rows.clear();
+    for (&i, &(n, close)) in rows.iter().zip(found.iter()) {
         normals[i as usize] = n;
         if close {
             close_rows.push(i);
         }
     }
-    let rows = &close_rows;
+    let rows = &*close_rows;
     let normals = &*normals;
-    let forces: Vec<DVec2> = rows
-        .par_iter()
+    rows.par_iter()
         .map(|&i| {
             let i = i as usize;
             let (xi, mi, ci, ni) = (kin[i].x, part[i].mass, mat[i].cl, normals[i]);
@@ -194,10 +200,23 @@ pub fn body_contact(
             }
             f / mi
         })
-        .collect();
-    for (&i, f) in rows.iter().zip(forces) {
-        acc[i as usize].a += f;
+        .collect_into_vec(forces);
+    for (&i, f) in rows.iter().zip(forces.iter()) {
+        acc[i as usize].a += *f;
     }
+}
+
+/// The body-contact system's buffers, kept across steps (no allocation per step).
+#[derive(Default)]
+pub struct ContactScratch {
+    /// The weighted other-body normal of each particle (valid at the contact rows only).
+    normals: Vec<DVec2>,
+    /// Per contact row: its normal and whether a candidate is within r₀.
+    found: Vec<(DVec2, bool)>,
+    /// The rows with a candidate within r₀.
+    close_rows: Vec<u32>,
+    /// The contact acceleration of each close row.
+    forces: Vec<DVec2>,
 }
 
 #[cfg(test)]

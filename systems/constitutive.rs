@@ -163,7 +163,13 @@ pub fn constitutive(
         if let Plasticity::JohnsonCook(jc) = &spec.plasticity
             && s.seq > intact * floor[m.id as usize]
         {
-            let y = jc.yield_stress_at(s.eps_p, s.eps_rate, d, thermal[m.id as usize]);
+            // The power of ε_p again only where ε_p changed since it was last computed (the
+            // same value; most particles above the floor are elastic in a given step).
+            if s.hardening_at.to_bits() != s.eps_p.to_bits() {
+                s.hardening_pow = s.eps_p.max(0.0).powf(jc.n);
+                s.hardening_at = s.eps_p;
+            }
+            let y = jc.yield_stress_pow(s.hardening_pow, s.eps_rate, d, thermal[m.id as usize]);
             s.dep = radial_return(&mut s.tau, y, m.shear);
             s.eps_p += s.dep;
             if s.dep > 0.0 {
