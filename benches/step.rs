@@ -12,9 +12,10 @@
 //!   `system_plate/strain_rate` bench times it where the gradient correction is on.
 //! - `schedule/*`: fe_can with the Verlet skin (default) against a rebuild every step; the
 //!   table sorted into cell order (`cell_ordered`, see systems/reorder.rs); the pair sums
-//!   in scalar loops (`scalar_pairs`, `numerics.simd = false`) against the default SSE2
-//!   lanes (`skin`); on 1 and 2 threads (a rayon pool per variant, `install`ed around the
-//!   step).
+//!   in scalar loops (`scalar_pairs`, `numerics.simd = false`) and two at a time in SSE2
+//!   lanes (`two_lanes`, `numerics.avx2 = false`) against the default (`skin`: four at a
+//!   time where the processor has AVX2); on 1 and 2 threads (a rayon pool per variant,
+//!   `install`ed around the step).
 //! - `skip/*`: fe_can with and without the damage and repulsion systems (the plan filtered):
 //!   the time a system that the plan leaves out saves.
 //! - `scaling/<particles>`: fe_can from dx = 0.5 mm (2,000 particles) to 0.05 mm (200,000),
@@ -163,6 +164,12 @@ fn schedules(c: &mut Criterion) {
     g.bench_function("scalar_pairs", |b| {
         b.iter(|| black_box(scalar.step()).unwrap())
     });
+    // Two pairs at a time (SSE2) where the default takes four (AVX2).
+    let mut two = warm(Simulation::new(load(
+        "fe_can",
+        &[("numerics.avx2", "false")],
+    )));
+    g.bench_function("two_lanes", |b| b.iter(|| black_box(two.step()).unwrap()));
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

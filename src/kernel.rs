@@ -175,6 +175,80 @@ impl CubicSpline {
         )
     }
 
+    /// [`Self::pieces_x2`] for four pairs in AVX lanes, with the same expressions.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline]
+    fn pieces_x4(&self, r2: x4::F64x4) -> [x4::F64x4; 5] {
+        use std::arch::x86_64::*;
+        let b = _mm256_set1_pd;
+        let r = _mm256_sqrt_pd(r2);
+        let q = _mm256_mul_pd(r, b(self.inv_h));
+        let s = self.sigma * self.inv_h;
+        let inner = _mm256_cmp_pd::<_CMP_LT_OQ>(q, b(1.0));
+        let w_in = _mm256_mul_pd(
+            b(self.sigma),
+            _mm256_add_pd(
+                _mm256_sub_pd(b(1.0), _mm256_mul_pd(_mm256_mul_pd(b(1.5), q), q)),
+                _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(b(0.75), q), q), q),
+            ),
+        );
+        let f_in = _mm256_mul_pd(
+            _mm256_mul_pd(b(s), _mm256_add_pd(b(-3.0), _mm256_mul_pd(b(2.25), q))),
+            b(self.inv_h),
+        );
+        let t = _mm256_sub_pd(b(2.0), q);
+        let w_out = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(b(self.sigma * 0.25), t), t), t);
+        [r, t, inner, x4::select(inner, w_in, w_out), f_in]
+    }
+
+    /// [`Self::w_and_f_x2`] for four pairs in AVX lanes: each lane holds the scalar
+    /// function's values to the bit.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn w_and_f_x4(&self, r2: x4::F64x4) -> (x4::F64x4, x4::F64x4) {
+        use std::arch::x86_64::*;
+        let [r, t, inner, w, f_in] = self.pieces_x4(r2);
+        let s = self.sigma * self.inv_h;
+        let f_out = _mm256_div_pd(
+            _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(-s * 0.75), t), t),
+            r,
+        );
+        (w, x4::select(inner, f_in, f_out))
+    }
+
+    /// [`Self::w_f_and_inv_x2`] for four pairs in AVX lanes: each lane holds the scalar
+    /// function's values to the bit.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn w_f_and_inv_x4(&self, r2: x4::F64x4, e2: f64) -> (x4::F64x4, x4::F64x4, x4::F64x4) {
+        use std::arch::x86_64::*;
+        let [r, t, inner, w, f_in] = self.pieces_x4(r2);
+        let s = self.sigma * self.inv_h;
+        let d = _mm256_add_pd(r2, _mm256_set1_pd(e2));
+        let inv = _mm256_div_pd(
+            _mm256_set1_pd(1.0),
+            x4::select(inner, d, _mm256_mul_pd(r, d)),
+        );
+        let f_out = _mm256_mul_pd(
+            _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(-s * 0.75), t), t),
+            _mm256_mul_pd(d, inv),
+        );
+        (
+            w,
+            x4::select(inner, f_in, f_out),
+            x4::select(inner, inv, _mm256_mul_pd(r, inv)),
+        )
+    }
+
     /// W, (dW/dr)/r and 1/(r² + e2) for a pair at squared distance `r2` inside the support
     /// (0 ≤ r2 < 4h²), with one division per pair: the outer piece's 1/r and 1/(r² + e2)
     /// both come from 1/(r(r² + e2)). The density pass's diffusion term needs the second.
@@ -258,6 +332,63 @@ pub mod x2 {
     }
 }
 
+/// Four-lane (AVX) helpers for the pair loops that take pairs four at a time
+/// (`numerics.avx2`): each lane holds one pair's value, computed with the same expressions
+/// as the two-lane code, so the four lanes give the two-lane code's bits.
+#[cfg(target_arch = "x86_64")]
+pub mod x4 {
+    use std::arch::x86_64::*;
+
+    /// Four f64 lanes.
+    pub type F64x4 = __m256d;
+
+    /// Four f64 lanes holding the four pairs' values, the first in the lowest lane.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn quad(a: f64, b: f64, c: f64, d: f64) -> F64x4 {
+        _mm256_set_pd(d, c, b, a)
+    }
+
+    /// The lower two lanes (the first two pairs) and the upper two, as two-lane vectors.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn halves(v: F64x4) -> (super::x2::F64x2, super::x2::F64x2) {
+        (_mm256_castpd256_pd128(v), _mm256_extractf128_pd::<1>(v))
+    }
+
+    /// Lane by lane, `a` where the mask `m` is set, else `z`.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn select(m: F64x4, a: F64x4, z: F64x4) -> F64x4 {
+        _mm256_or_pd(_mm256_and_pd(m, a), _mm256_andnot_pd(m, z))
+    }
+
+    /// The four lanes as scalars, the first pair's first.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn lanes(v: F64x4) -> [f64; 4] {
+        let (l, h) = halves(v);
+        [
+            _mm_cvtsd_f64(l),
+            super::x2::hi(l),
+            _mm_cvtsd_f64(h),
+            super::x2::hi(h),
+        ]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -301,6 +432,62 @@ mod tests {
                 assert_eq!(lanes(w2)[l].to_bits(), sw.to_bits(), "W at r² = {r2}");
                 if r2 > 0.0 {
                     assert_eq!(lanes(f2)[l].to_bits(), sf.to_bits(), "f at r² = {r2}");
+                }
+            }
+        }
+    }
+
+    /// The four-lane kernel gives each lane the scalar function's values to the bit (as the
+    /// two-lane test; skipped where the processor has no AVX).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn four_lane_kernel_equals_the_scalar_kernel_bit_for_bit() {
+        if !std::arch::is_x86_feature_detected!("avx") {
+            eprintln!("no AVX on this processor: nothing to check");
+            return;
+        }
+        let k = CubicSpline::new(0.375e-3);
+        let e2 = 0.01 * k.h * k.h;
+        let n = 4_001;
+        let r2s: Vec<f64> = (0..n)
+            .map(|i| k.support2() * i as f64 / n as f64)
+            .chain([
+                k.h * k.h,
+                k.h * k.h * (1.0 - 1e-15),
+                k.h * k.h * (1.0 + 1e-15),
+            ])
+            .collect();
+        let m = r2s.len();
+        for a in 0..m {
+            // Lanes from both ends and the middle of the range: mixed pieces.
+            let r = [
+                r2s[a],
+                r2s[m - 1 - a],
+                r2s[(a + m / 2) % m],
+                r2s[(a * 7) % m],
+            ];
+            // SAFETY: the processor has AVX (checked above).
+            let (w, f, inv, w2, f2) = unsafe {
+                let v = x4::quad(r[0], r[1], r[2], r[3]);
+                let (w, f, inv) = k.w_f_and_inv_x4(v, e2);
+                let (w2, f2) = k.w_and_f_x4(v);
+                (
+                    x4::lanes(w),
+                    x4::lanes(f),
+                    x4::lanes(inv),
+                    x4::lanes(w2),
+                    x4::lanes(f2),
+                )
+            };
+            for (l, &r2) in r.iter().enumerate() {
+                let (sw, sf, sinv) = k.w_f_and_inv(r2, e2);
+                assert_eq!(w[l].to_bits(), sw.to_bits(), "W at r² = {r2}");
+                assert_eq!(f[l].to_bits(), sf.to_bits(), "f at r² = {r2}");
+                assert_eq!(inv[l].to_bits(), sinv.to_bits(), "1/d at r² = {r2}");
+                let (sw, sf) = k.w_and_f(r2);
+                assert_eq!(w2[l].to_bits(), sw.to_bits(), "W at r² = {r2}");
+                if r2 > 0.0 {
+                    assert_eq!(f2[l].to_bits(), sf.to_bits(), "f at r² = {r2}");
                 }
             }
         }

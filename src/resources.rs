@@ -52,6 +52,9 @@ pub struct SimConfig {
     pub reorder_every: u64,
     /// Pair sums in SSE2 lanes where the platform has them (`numerics.simd`).
     pub simd: bool,
+    /// The lanes four pairs at a time (`numerics.avx2`, with `simd`), where this processor
+    /// has AVX2: the same bits as two at a time.
+    pub avx2: bool,
 }
 
 impl SimConfig {

@@ -796,6 +796,7 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         "particle_steps_per_second": if wall > 0.0 { (n as f64) * (steps_done as f64) / wall } else { 0.0 },
         "threads": rayon::current_num_threads(),
         "simd": sim.world.resource::<SimConfig>().simd,
+        "avx2": sim.world.resource::<SimConfig>().avx2,
         "neighbor_rebuilds": nl.rebuilds,
         "reorders": nl.reorders,
         "frames": frame_no,

@@ -312,6 +312,13 @@ pub struct Numerics {
     /// [`crate::systems::neighbors`]). Off: the scalar loops of earlier versions, bit for bit.
     #[serde(default = "d_true")]
     pub simd: bool,
+    /// With `simd`, take the pairs four at a time in AVX lanes where the processor has AVX2
+    /// (found at run time; default on). Every lane uses the two-lane code's expressions and
+    /// the four lanes' sums are added in the two-lane order, so the results are the same to
+    /// the bit with or without AVX2 (`tests/simd.rs`): a run does not depend on the node it
+    /// lands on.
+    #[serde(default = "d_true")]
+    pub avx2: bool,
 }
 
 fn d_true() -> bool {

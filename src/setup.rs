@@ -287,6 +287,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         debris_damping: nm.debris_damping,
         reorder_every: nm.reorder_every,
         simd: nm.simd && cfg!(target_arch = "x86_64"),
+        avx2: nm.simd && nm.avx2 && has_avx2(),
     });
     let columns = crate::systems::reorder::ParticleColumns::core(&mut world);
     world.insert_resource(columns);
@@ -330,6 +331,18 @@ pub fn initial_velocity(v: &InitialVelocity, p: DVec2, c0: f64) -> DVec2 {
             let vy = v_f * c0 * (m * (ks.cos() - ks.cosh()) - n * (ks.sin() - ks.sinh())) / q;
             DVec2::new(0.0, vy)
         }
+    }
+}
+
+/// Whether this processor has AVX2 (for the four-lane pair loops, `numerics.avx2`).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 

@@ -76,13 +76,12 @@ pub fn density(
     let nl = &mut *nl;
     match (delta > 0.0, fuse) {
         #[cfg(target_arch = "x86_64")]
-        (diff, true) if cfg.simd => {
-            if diff {
-                lanes::sums::<true>(nl, &rec, k, &mut scr);
-            } else {
-                lanes::sums::<false>(nl, &rec, k, &mut scr);
-            }
-        }
+        (diff, true) if cfg.simd => match (diff, cfg.avx2) {
+            (true, false) => lanes::sums::<true, false>(nl, &rec, k, &mut scr),
+            (false, false) => lanes::sums::<false, false>(nl, &rec, k, &mut scr),
+            (true, true) => lanes::sums::<true, true>(nl, &rec, k, &mut scr),
+            (false, true) => lanes::sums::<false, true>(nl, &rec, k, &mut scr),
+        },
         (true, true) => sums::<true, true>(nl, &rec, k, &mut scr),
         (true, false) => sums::<true, false>(nl, &rec, k, &mut scr),
         (false, true) => sums::<false, true>(nl, &rec, k, &mut scr),
@@ -187,8 +186,9 @@ mod lanes {
     use crate::systems::neighbors::{PairRec, PairScratch, pair_pass_compact_rows};
     use std::arch::x86_64::*;
 
-    /// The continuity, velocity-gradient and (with `DIFF`) diffusion sums of every row.
-    pub fn sums<const DIFF: bool>(
+    /// The continuity, velocity-gradient and (with `DIFF`) diffusion sums of every row;
+    /// with `AVX2`, four pairs at a time ([`row_sums4`], the same bits).
+    pub fn sums<const DIFF: bool, const AVX2: bool>(
         nl: &mut NeighborList,
         rec: &[PairRec],
         k: crate::kernel::CubicSpline,
@@ -202,9 +202,133 @@ mod lanes {
             |i| rec[i],
             k.support2(),
             |ri, j| (ri.x - rec[j].x).length_squared(),
-            // SAFETY: SSE2 is part of every x86-64 target (the baseline of the target).
-            |ri, row, ai, buf, lo| unsafe { row_sums::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) },
+            |ri, row, ai, buf, lo| {
+                if AVX2 {
+                    // SAFETY: `avx2` is set only where the processor was found to have
+                    // AVX2 (`SimConfig::avx2`).
+                    unsafe { row_sums4::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) }
+                } else {
+                    // SAFETY: SSE2 is part of every x86-64 target (the baseline).
+                    unsafe { row_sums::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) }
+                }
+            },
         );
+    }
+
+    /// [`row_sums`] over four pairs at a time in the lanes of an AVX register, then as
+    /// [`row_sums`]: the same bits. Each lane computes its pair's terms with [`pairs2`]'s
+    /// expressions; i's four lane sums are added into [`pairs2`]'s two, the lower half then
+    /// the upper (the order in which [`pairs2`] would have added those four pairs); j's are
+    /// added pair by pair.
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the row's inputs, as the closure has them"
+    )]
+    fn row_sums4<const DIFF: bool>(
+        ri: &PairRec,
+        rec: &[PairRec],
+        row: &mut [ActivePair],
+        k: crate::kernel::CubicSpline,
+        eps2: f64,
+        ai: &mut [f64; 6],
+        buf: &mut [[f64; 6]],
+        lo: usize,
+    ) {
+        use crate::kernel::x4::{halves, lanes, quad};
+        let b = _mm256_set1_pd;
+        let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
+        let (rhoi, mi, voli) = (b(ri.rho), ri.m, ri.vol);
+        let mut acc = [_mm_setzero_pd(); 6];
+        let n4 = row.len() / 4 * 4;
+        let (quads, rest) = row.split_at_mut(n4);
+        for e in quads.chunks_exact_mut(4) {
+            let j = [
+                e[0].j as usize,
+                e[1].j as usize,
+                e[2].j as usize,
+                e[3].j as usize,
+            ];
+            let d = [&rec[j[0]], &rec[j[1]], &rec[j[2]], &rec[j[3]]];
+            // The four neighbours' values of one field, in the lanes.
+            macro_rules! q {
+                ($($f:tt)+) => {
+                    quad(d[0].$($f)+, d[1].$($f)+, d[2].$($f)+, d[3].$($f)+)
+                };
+            }
+            let r2 = quad(e[0].w, e[1].w, e[2].w, e[3].w);
+            let (w, f, inv_d) = if DIFF {
+                k.w_f_and_inv_x4(r2, eps2)
+            } else {
+                let (w, f) = k.w_and_f_x4(r2);
+                (w, f, _mm256_setzero_pd())
+            };
+            let xx = _mm256_sub_pd(xi, q!(x.x));
+            let xy = _mm256_sub_pd(yi, q!(x.y));
+            let gx = _mm256_mul_pd(xx, f);
+            let gy = _mm256_mul_pd(xy, f);
+            let vx = _mm256_sub_pd(vxi, q!(v.x));
+            let vy = _mm256_sub_pd(vyi, q!(v.y));
+            let vg = _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy));
+            let mj = q!(m);
+            let volj = q!(vol);
+            let o = [
+                _mm256_mul_pd(vx, gx),
+                _mm256_mul_pd(vx, gy),
+                _mm256_mul_pd(vy, gx),
+                _mm256_mul_pd(vy, gy),
+            ];
+            let t = if DIFF {
+                let xg = _mm256_add_pd(_mm256_mul_pd(xx, gx), _mm256_mul_pd(xy, gy));
+                _mm256_mul_pd(
+                    _mm256_mul_pd(_mm256_mul_pd(b(-2.0), _mm256_sub_pd(q!(rho), rhoi)), xg),
+                    inv_d,
+                )
+            } else {
+                _mm256_setzero_pd()
+            };
+            // i's terms, added lower half then upper, as [`pairs2`] adds two pairs a time.
+            let mut add = |k: usize, v: __m256d, sub: bool| {
+                let (l, u) = halves(v);
+                acc[k] = if sub {
+                    _mm_sub_pd(_mm_sub_pd(acc[k], l), u)
+                } else {
+                    _mm_add_pd(_mm_add_pd(acc[k], l), u)
+                };
+            };
+            add(0, _mm256_mul_pd(mj, vg), false);
+            for (c, oc) in o.iter().enumerate() {
+                add(2 + c, _mm256_mul_pd(volj, *oc), true);
+            }
+            if DIFF {
+                add(1, _mm256_mul_pd(volj, t), false);
+            }
+            let (wl, fl) = (lanes(w), lanes(f));
+            for l in 0..4 {
+                e[l].w = wl[l];
+                e[l].f = fl[l];
+            }
+            let (vg, t) = (lanes(vg), lanes(t));
+            let o = [lanes(o[0]), lanes(o[1]), lanes(o[2]), lanes(o[3])];
+            for l in 0..4 {
+                let bj = &mut buf[j[l] - lo];
+                bj[0] += mi * vg[l];
+                for c in 0..4 {
+                    bj[2 + c] -= voli * o[c][l];
+                }
+                if DIFF {
+                    bj[1] -= voli * t[l];
+                }
+            }
+        }
+        let n2 = rest.len() / 2 * 2;
+        let (pairs, tail) = rest.split_at_mut(n2);
+        pairs2::<DIFF>(ri, rec, pairs, k, eps2, &mut acc, buf, lo);
+        finish_row::<DIFF>(ri, rec, tail, k, eps2, &acc, ai, buf, lo);
     }
 
     /// One row's kept pairs (r² in `w` on entry, W and (dW/dr)/r on return): pairs two by
@@ -228,12 +352,65 @@ mod lanes {
         buf: &mut [[f64; 6]],
         lo: usize,
     ) {
-        let b = _mm_set1_pd;
-        let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
-        let (rhoi, mi, voli) = (b(ri.rho), ri.m, ri.vol);
         let mut acc = [_mm_setzero_pd(); 6];
         let n2 = row.len() / 2 * 2;
         let (pairs, tail) = row.split_at_mut(n2);
+        pairs2::<DIFF>(ri, rec, pairs, k, eps2, &mut acc, buf, lo);
+        finish_row::<DIFF>(ri, rec, tail, k, eps2, &acc, ai, buf, lo);
+    }
+
+    /// The end of a row: i's lane sums `acc` added to `ai`, then the odd last pair (if any)
+    /// by the scalar expressions.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the row's inputs, as the closure has them"
+    )]
+    fn finish_row<const DIFF: bool>(
+        ri: &PairRec,
+        rec: &[PairRec],
+        tail: &mut [ActivePair],
+        k: crate::kernel::CubicSpline,
+        eps2: f64,
+        acc: &[__m128d; 6],
+        ai: &mut [f64; 6],
+        buf: &mut [[f64; 6]],
+        lo: usize,
+    ) {
+        for c in 0..6 {
+            ai[c] += _mm_cvtsd_f64(acc[c]) + hi(acc[c]);
+        }
+        for e in tail {
+            let j = e.j as usize;
+            let (w, f) =
+                super::pair_sums::<DIFF, true>(ri, &rec[j], e.w, k, eps2, ai, &mut buf[j - lo]);
+            e.w = w;
+            e.f = f;
+        }
+    }
+
+    /// The pairs of `pairs` (an even number) two at a time: i's terms added to the lane
+    /// sums `acc`, j's to `buf`, W and (dW/dr)/r written back.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the row's inputs, as the closure has them"
+    )]
+    fn pairs2<const DIFF: bool>(
+        ri: &PairRec,
+        rec: &[PairRec],
+        pairs: &mut [ActivePair],
+        k: crate::kernel::CubicSpline,
+        eps2: f64,
+        acc: &mut [__m128d; 6],
+        buf: &mut [[f64; 6]],
+        lo: usize,
+    ) {
+        let b = _mm_set1_pd;
+        let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
+        let (rhoi, mi, voli) = (b(ri.rho), ri.m, ri.vol);
         for e in pairs.chunks_exact_mut(2) {
             let (j1, j2) = (e[0].j as usize, e[1].j as usize);
             let (d1, d2) = (&rec[j1], &rec[j2]);
@@ -293,16 +470,6 @@ mod lanes {
                     bj[1] -= voli * pick(t);
                 }
             }
-        }
-        for c in 0..6 {
-            ai[c] += _mm_cvtsd_f64(acc[c]) + hi(acc[c]);
-        }
-        for e in tail {
-            let j = e.j as usize;
-            let (w, f) =
-                super::pair_sums::<DIFF, true>(ri, &rec[j], e.w, k, eps2, ai, &mut buf[j - lo]);
-            e.w = w;
-            e.f = f;
         }
     }
 }

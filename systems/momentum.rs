@@ -171,6 +171,7 @@ pub fn momentum(
         inv_wdx: 1.0 / cfg.w_dx,
         art_n: cfg.art_n,
         simd: cfg.simd,
+        avx2: cfg.avx2,
     };
     // powf costs tens of ns per pair; the usual n = 4 is two squarings.
     // The density pass of this step stored the kernel values; a schedule without it (or a
@@ -222,6 +223,12 @@ struct PairConst {
         expect(dead_code, reason = "x86-64 lanes only")
     )]
     simd: bool,
+    /// The lanes four pairs at a time (AVX2, found on this processor at set-up).
+    #[cfg_attr(
+        not(target_arch = "x86_64"),
+        expect(dead_code, reason = "x86-64 lanes only")
+    )]
+    avx2: bool,
 }
 
 /// Per particle [a_x, a_y, Σ energy term] over its pairs: with `STORED`, the pairs inside the
@@ -236,14 +243,26 @@ fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
 ) {
     #[cfg(target_arch = "x86_64")]
     if STORED && c.simd && (!ART || POW4) {
-        pair_pass_active_rows(
-            nl,
-            pd.len(),
-            scr,
-            |i| &pd[i],
-            // SAFETY: SSE2 is part of every x86-64 target (the baseline of the target).
-            |&di, row, ai, buf, lo| unsafe { lanes::row::<ART>(di, pd, row, c, ai, buf, lo) },
-        );
+        if c.avx2 {
+            pair_pass_active_rows(
+                nl,
+                pd.len(),
+                scr,
+                |i| &pd[i],
+                // SAFETY: `avx2` is set only where the processor was found to have AVX2
+                // (`SimConfig::avx2`).
+                |&di, row, ai, buf, lo| unsafe { lanes::row4::<ART>(di, pd, row, c, ai, buf, lo) },
+            );
+        } else {
+            pair_pass_active_rows(
+                nl,
+                pd.len(),
+                scr,
+                |i| &pd[i],
+                // SAFETY: SSE2 is part of every x86-64 target (the baseline of the target).
+                |&di, row, ai, buf, lo| unsafe { lanes::row::<ART>(di, pd, row, c, ai, buf, lo) },
+            );
+        }
         return;
     }
     if STORED {
@@ -354,6 +373,165 @@ mod lanes {
         buf: &mut [[f64; 3]],
         lo: usize,
     ) {
+        let mut acc = [_mm_setzero_pd(); 3];
+        let n2 = row.len() / 2 * 2;
+        pairs2::<ART>(di, pd, &row[..n2], c, &mut acc, buf, lo);
+        finish_row::<ART>(di, pd, &row[n2..], c, &acc, ai, buf, lo);
+    }
+
+    /// The end of a row: i's lane sums `acc` added to `ai`, then the odd last pair (if any)
+    /// by the scalar code.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the row's inputs, as the closure has them"
+    )]
+    fn finish_row<const ART: bool>(
+        di: &PairData,
+        pd: &[PairData],
+        tail: &[ActivePair],
+        c: &PairConst,
+        acc: &[__m128d; 3],
+        ai: &mut [f64; 3],
+        buf: &mut [[f64; 3]],
+        lo: usize,
+    ) {
+        for k in 0..3 {
+            ai[k] += _mm_cvtsd_f64(acc[k]) + hi(acc[k]);
+        }
+        for e in tail {
+            let j = e.j as usize;
+            pair_terms::<ART, true>(di, &pd[j], e.w, e.f, c, ai, &mut buf[j - lo]);
+        }
+    }
+
+    /// [`row`] over four pairs at a time in the lanes of an AVX register, then as [`row`]:
+    /// the same bits. Each lane computes its pair's terms with [`pairs2`]'s expressions, and
+    /// i's four lane sums are added into [`pairs2`]'s two, the lower half then the upper
+    /// (the order in which [`pairs2`] would have added those four pairs); j's are added pair
+    /// by pair.
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub fn row4<const ART: bool>(
+        di: &PairData,
+        pd: &[PairData],
+        row: &[ActivePair],
+        c: &PairConst,
+        ai: &mut [f64; 3],
+        buf: &mut [[f64; 3]],
+        lo: usize,
+    ) {
+        use crate::kernel::x4::{halves, lanes, quad};
+        let b = _mm256_set1_pd;
+        let (s0, s1, s2, s3) = (b(di.s[0]), b(di.s[1]), b(di.s[2]), b(di.s[3]));
+        let (r0, r1, r2, r3) = (b(di.art[0]), b(di.art[1]), b(di.art[2]), b(di.art[3]));
+        let (xi, yi, vxi, vyi) = (b(di.x.x), b(di.x.y), b(di.v.x), b(di.v.y));
+        let (rhoi, c0i, pi) = (b(di.rho), b(di.c0), b(di.p));
+        let half = b(0.5);
+        let h = b(c.h);
+        let eps = b(0.01 * c.h * c.h);
+        let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
+        let mi = di.mass;
+        let mut acc = [_mm_setzero_pd(); 3];
+        let n4 = row.len() / 4 * 4;
+        for e in row[..n4].chunks_exact(4) {
+            let j = [
+                e[0].j as usize,
+                e[1].j as usize,
+                e[2].j as usize,
+                e[3].j as usize,
+            ];
+            let d = [&pd[j[0]], &pd[j[1]], &pd[j[2]], &pd[j[3]]];
+            // The four neighbours' values of one field, in the lanes.
+            macro_rules! q {
+                ($($f:tt)+) => {
+                    quad(d[0].$($f)+, d[1].$($f)+, d[2].$($f)+, d[3].$($f)+)
+                };
+            }
+            let w = quad(e[0].w, e[1].w, e[2].w, e[3].w);
+            let f = quad(e[0].f, e[1].f, e[2].f, e[3].f);
+            let xx = _mm256_sub_pd(xi, q!(x.x));
+            let xy = _mm256_sub_pd(yi, q!(x.y));
+            let gx = _mm256_mul_pd(xx, f);
+            let gy = _mm256_mul_pd(xy, f);
+            let x = _mm256_mul_pd(w, iw);
+            let x2 = _mm256_mul_pd(x, x);
+            let f4 = _mm256_mul_pd(x2, x2);
+            let t = |si: __m256d, k: usize, ri: __m256d| {
+                let s = _mm256_add_pd(si, q!(s[k]));
+                if ART {
+                    _mm256_add_pd(s, _mm256_mul_pd(f4, _mm256_add_pd(ri, q!(art[k]))))
+                } else {
+                    s
+                }
+            };
+            let mut sxx = t(s0, 0, r0);
+            let sxy = t(s1, 1, r1);
+            let syx = t(s2, 2, r2);
+            let mut syy = t(s3, 3, r3);
+            let vx = _mm256_sub_pd(vxi, q!(v.x));
+            let vy = _mm256_sub_pd(vyi, q!(v.y));
+            let vdx = _mm256_add_pd(_mm256_mul_pd(vx, xx), _mm256_mul_pd(vy, xy));
+            let dd = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(xx, xx), _mm256_mul_pd(xy, xy)),
+                eps,
+            );
+            let hv = _mm256_mul_pd(h, vdx);
+            let cm = _mm256_mul_pd(half, _mm256_add_pd(c0i, q!(c0)));
+            let rm = _mm256_mul_pd(half, _mm256_add_pd(rhoi, q!(rho)));
+            let num = _mm256_mul_pd(
+                hv,
+                _mm256_sub_pd(
+                    _mm256_mul_pd(beta, hv),
+                    _mm256_mul_pd(_mm256_mul_pd(alpha, cm), dd),
+                ),
+            );
+            let pv = _mm256_div_pd(num, _mm256_mul_pd(_mm256_mul_pd(dd, dd), rm));
+            let pv = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(vdx, _mm256_setzero_pd()), pv);
+            sxx = _mm256_sub_pd(sxx, pv);
+            syy = _mm256_sub_pd(syy, pv);
+            let fx = _mm256_add_pd(_mm256_mul_pd(sxx, gx), _mm256_mul_pd(sxy, gy));
+            let fy = _mm256_add_pd(_mm256_mul_pd(syx, gx), _mm256_mul_pd(syy, gy));
+            let en = _mm256_mul_pd(
+                _mm256_add_pd(_mm256_add_pd(pi, q!(p)), pv),
+                _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy)),
+            );
+            let mj = q!(mass);
+            for (k, v) in [fx, fy, en].into_iter().enumerate() {
+                let (l, u) = halves(_mm256_mul_pd(mj, v));
+                acc[k] = _mm_add_pd(_mm_add_pd(acc[k], l), u);
+            }
+            let (fx, fy, en) = (lanes(fx), lanes(fy), lanes(en));
+            for l in 0..4 {
+                let bj = &mut buf[j[l] - lo];
+                bj[0] -= mi * fx[l];
+                bj[1] -= mi * fy[l];
+                bj[2] += mi * en[l];
+            }
+        }
+        let rest = &row[n4..];
+        let n2 = rest.len() / 2 * 2;
+        pairs2::<ART>(di, pd, &rest[..n2], c, &mut acc, buf, lo);
+        finish_row::<ART>(di, pd, &rest[n2..], c, &acc, ai, buf, lo);
+    }
+
+    /// The pairs of `pairs` (an even number) two at a time, i's terms added to the lane sums
+    /// `acc`, j's to `buf`.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    fn pairs2<const ART: bool>(
+        di: &PairData,
+        pd: &[PairData],
+        pairs: &[ActivePair],
+        c: &PairConst,
+        acc: &mut [__m128d; 3],
+        buf: &mut [[f64; 3]],
+        lo: usize,
+    ) {
         let b = _mm_set1_pd;
         let (s0, s1, s2, s3) = (b(di.s[0]), b(di.s[1]), b(di.s[2]), b(di.s[3]));
         let (r0, r1, r2, r3) = (b(di.art[0]), b(di.art[1]), b(di.art[2]), b(di.art[3]));
@@ -364,9 +542,8 @@ mod lanes {
         let eps = b(0.01 * c.h * c.h);
         let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
         let mi = di.mass;
-        let (mut ax, mut ay, mut ae) = (_mm_setzero_pd(), _mm_setzero_pd(), _mm_setzero_pd());
-        let mut it = row.chunks_exact(2);
-        for e in &mut it {
+        let [mut ax, mut ay, mut ae] = *acc;
+        for e in pairs.chunks_exact(2) {
             let (j1, j2) = (e[0].j as usize, e[1].j as usize);
             let (d1, d2) = (&pd[j1], &pd[j2]);
             let w = pair(e[0].w, e[1].w);
@@ -426,12 +603,6 @@ mod lanes {
             b2[1] -= mi * hi(fy);
             b2[2] += mi * hi(en);
         }
-        ai[0] += _mm_cvtsd_f64(ax) + hi(ax);
-        ai[1] += _mm_cvtsd_f64(ay) + hi(ay);
-        ai[2] += _mm_cvtsd_f64(ae) + hi(ae);
-        for e in it.remainder() {
-            let j = e.j as usize;
-            pair_terms::<ART, true>(di, &pd[j], e.w, e.f, c, ai, &mut buf[j - lo]);
-        }
+        *acc = [ax, ay, ae];
     }
 }

@@ -449,6 +449,7 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         dt_collapse_fraction: 1e-3,
         reorder_every: 0,
         simd: true,
+        avx2: false,
     });
 }
 

@@ -2,7 +2,8 @@
 //! scalar loops' run to round-off, particle by particle, with and without the density
 //! diffusion (the two forms of the density pass's lanes) and the artificial stress (the two
 //! forms of the momentum pass's). The kernel values themselves are
-//! the scalar ones to the bit (`kernel::tests`).
+//! the scalar ones to the bit (`kernel::tests`). Four lanes (AVX2, `numerics.avx2`) give the
+//! two lanes' run to the bit.
 
 mod common;
 
@@ -10,6 +11,10 @@ use ecap_ecs::Simulation;
 use ecap_ecs::resources::SimConfig;
 
 fn segal(simd: &str, diffusion: &str, art_eps: &str) -> Simulation {
+    segal_lanes(simd, "true", diffusion, art_eps)
+}
+
+fn segal_lanes(simd: &str, avx2: &str, diffusion: &str, art_eps: &str) -> Simulation {
     let ls = common::load(
         "verification/segal.ron",
         &[
@@ -17,6 +22,7 @@ fn segal(simd: &str, diffusion: &str, art_eps: &str) -> Simulation {
             ("numerics.density_diffusion", diffusion),
             ("numerics.art_stress_eps", art_eps),
             ("numerics.simd", simd),
+            ("numerics.avx2", avx2),
         ],
     );
     Simulation::new(ls)
@@ -66,4 +72,40 @@ fn lanes_agree_with_scalar_loops_without_diffusion() {
 #[test]
 fn lanes_agree_with_scalar_loops_with_diffusion_without_artificial_stress() {
     lanes_agree_with_scalar("0.1", "0");
+}
+
+/// Four lanes against two (segal at dx = 1 mm, 4,000 steps, into the ramp): every position
+/// and velocity the same to the bit, with and without the diffusion and the artificial
+/// stress (the four forms of the two passes' lanes). Skipped where the processor has no AVX2
+/// (the setting then falls back to two lanes, which the first assertion checks).
+#[test]
+fn four_lanes_give_the_two_lanes_run_to_the_bit() {
+    #[cfg(target_arch = "x86_64")]
+    let has = std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    let has = false;
+    for (diffusion, art_eps) in [("0", "0.3"), ("0.1", "0")] {
+        let mut a = segal_lanes("true", "false", diffusion, art_eps);
+        let mut b = segal_lanes("true", "true", diffusion, art_eps);
+        assert!(!a.world.resource::<SimConfig>().avx2);
+        assert_eq!(b.world.resource::<SimConfig>().avx2, has);
+        if !has {
+            eprintln!("no AVX2 on this processor: nothing to compare");
+            return;
+        }
+        for _ in 0..4_000 {
+            a.step().unwrap();
+            b.step().unwrap();
+        }
+        let (vmax, dxmax, dvmax) = common::state_difference(&a.state(), &b.state());
+        assert!(vmax > 1.0, "nothing moved: |v|max = {vmax}");
+        assert_eq!(
+            dxmax, 0.0,
+            "δ = {diffusion}, ε = {art_eps}: positions differ"
+        );
+        assert_eq!(
+            dvmax, 0.0,
+            "δ = {diffusion}, ε = {art_eps}: velocities differ"
+        );
+    }
 }
