@@ -32,8 +32,7 @@
 //! steps, positions within 10⁻¹⁵ m), and `simd: false` is the scalar code of earlier
 //! versions to the bit (fe_can at dx = 0.5 mm to t = 0.6 ms, 17,018 steps, 70 failed
 //! particles: series and frames byte-equal with the previous build). SSE2 is the baseline of
-//! every x86-64 processor, so every x86-64 machine gives the same bits (wider AVX lanes
-//! would make the bits depend on the node a cluster job lands on). The pairs are
+//! every x86-64 processor, so every x86-64 machine gives the same bits. The pairs are
 //! instruction-bound, not memory-bound (a 16-byte instead of 24-byte stored pair changed
 //! nothing: whole process 1.008×): the lanes halve the arithmetic instructions. Measured in
 //! one process, scalar (B) against lanes (A), `from_frame ... 2000 --set
@@ -43,6 +42,23 @@
 //! (density 1.09×: there the lattice makes the scalar piece test predictable, and the lanes
 //! compute both pieces). Earlier attempts with lanes of 4 or 8 gathered through arrays were
 //! no faster (ninth and sixth sessions, docs/performance-log.md).
+//!
+//! **Decision (speed): four pairs at a time where the processor has AVX2** (`numerics.avx2`,
+//! default on; found at run time, so the binary still runs on any x86-64). The same passes
+//! take a row's kept pairs four by four in the lanes of an AVX register, each lane with the
+//! two-lane code's expressions (no fused multiply-add, which would change the rounding), and
+//! add i's four lane sums into the two-lane sums lower half first, then upper half: the
+//! order in which the two-lane loop adds those four pairs. The last two or three pairs go
+//! through the two-lane and scalar code as before. So the results are the two-lane results
+//! to the bit (`tests/simd.rs`: segal at dx = 1 mm, 4,000 steps, with and without diffusion
+//! and artificial stress; `kernel::tests`: the four-lane kernel against the scalar one;
+//! fe_can at dx = 0.5 mm to t = 0.6 ms, 17,018 steps and 71 failed particles: series,
+//! boundaries and frames byte-equal with the two-lane build), and a cluster job's bits do not
+//! depend on whether its node has AVX2. The neighbours' fields are still loaded lane by
+//! lane; the lanes halve the arithmetic again. Measured in one process (`from_frame
+//! fe_can.ron FRAME 2000 --set numerics.damage_coupling=Uncoupled --ab numerics.avx2=false`,
+//! 2 threads, 20 blocks of 50 steps, median block, fe_can's state at t = 1.23 ms): whole
+//! step 1.107×, density pass 1.185×, momentum pass 1.144×.
 //!
 //! SPH pairs are only formed within one body and between valid particles (physics.md §2.1);
 //! each particle also lists the boundary particles within the list radius for the penalty
