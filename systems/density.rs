@@ -325,10 +325,7 @@ mod lanes {
                 }
             }
         }
-        let n2 = rest.len() / 2 * 2;
-        let (pairs, tail) = rest.split_at_mut(n2);
-        pairs2::<DIFF>(ri, rec, pairs, k, eps2, &mut acc, buf, lo);
-        finish_row::<DIFF>(ri, rec, tail, k, eps2, &acc, ai, buf, lo);
+        rest_of_row::<DIFF>(ri, rec, rest, k, eps2, acc, ai, buf, lo);
     }
 
     /// One row's kept pairs (r² in `w` on entry, W and (dW/dr)/r on return): pairs two by
@@ -352,32 +349,32 @@ mod lanes {
         buf: &mut [[f64; 6]],
         lo: usize,
     ) {
-        let mut acc = [_mm_setzero_pd(); 6];
-        let n2 = row.len() / 2 * 2;
-        let (pairs, tail) = row.split_at_mut(n2);
-        pairs2::<DIFF>(ri, rec, pairs, k, eps2, &mut acc, buf, lo);
-        finish_row::<DIFF>(ri, rec, tail, k, eps2, &acc, ai, buf, lo);
+        rest_of_row::<DIFF>(ri, rec, row, k, eps2, [_mm_setzero_pd(); 6], ai, buf, lo);
     }
 
-    /// The end of a row: i's lane sums `acc` added to `ai`, then the odd last pair (if any)
-    /// by the scalar expressions.
+    /// The rest of a row from the lane sums `acc` so far: its pairs two by two
+    /// ([`pairs2`]), i's lane sums added to `ai`, then the odd last pair (if any) by the
+    /// scalar expressions.
     #[target_feature(enable = "sse2")]
     #[inline]
     #[expect(
         clippy::too_many_arguments,
         reason = "the row's inputs, as the closure has them"
     )]
-    fn finish_row<const DIFF: bool>(
+    fn rest_of_row<const DIFF: bool>(
         ri: &PairRec,
         rec: &[PairRec],
-        tail: &mut [ActivePair],
+        rest: &mut [ActivePair],
         k: crate::kernel::CubicSpline,
         eps2: f64,
-        acc: &[__m128d; 6],
+        mut acc: [__m128d; 6],
         ai: &mut [f64; 6],
         buf: &mut [[f64; 6]],
         lo: usize,
     ) {
+        let n2 = rest.len() / 2 * 2;
+        let (pairs, tail) = rest.split_at_mut(n2);
+        pairs2::<DIFF>(ri, rec, pairs, k, eps2, &mut acc, buf, lo);
         for c in 0..6 {
             ai[c] += _mm_cvtsd_f64(acc[c]) + hi(acc[c]);
         }

@@ -373,30 +373,31 @@ mod lanes {
         buf: &mut [[f64; 3]],
         lo: usize,
     ) {
-        let mut acc = [_mm_setzero_pd(); 3];
-        let n2 = row.len() / 2 * 2;
-        pairs2::<ART>(di, pd, &row[..n2], c, &mut acc, buf, lo);
-        finish_row::<ART>(di, pd, &row[n2..], c, &acc, ai, buf, lo);
+        rest_of_row::<ART>(di, pd, row, c, [_mm_setzero_pd(); 3], ai, buf, lo);
     }
 
-    /// The end of a row: i's lane sums `acc` added to `ai`, then the odd last pair (if any)
-    /// by the scalar code.
+    /// The rest of a row from the lane sums `acc` so far: its pairs two by two
+    /// ([`pairs2`]), i's lane sums added to `ai`, then the odd last pair (if any) by the
+    /// scalar code.
     #[target_feature(enable = "sse2")]
     #[inline]
     #[expect(
         clippy::too_many_arguments,
         reason = "the row's inputs, as the closure has them"
     )]
-    fn finish_row<const ART: bool>(
+    fn rest_of_row<const ART: bool>(
         di: &PairData,
         pd: &[PairData],
-        tail: &[ActivePair],
+        rest: &[ActivePair],
         c: &PairConst,
-        acc: &[__m128d; 3],
+        mut acc: [__m128d; 3],
         ai: &mut [f64; 3],
         buf: &mut [[f64; 3]],
         lo: usize,
     ) {
+        let n2 = rest.len() / 2 * 2;
+        let (pairs, tail) = rest.split_at(n2);
+        pairs2::<ART>(di, pd, pairs, c, &mut acc, buf, lo);
         for k in 0..3 {
             ai[k] += _mm_cvtsd_f64(acc[k]) + hi(acc[k]);
         }
@@ -513,10 +514,7 @@ mod lanes {
                 bj[2] += mi * en[l];
             }
         }
-        let rest = &row[n4..];
-        let n2 = rest.len() / 2 * 2;
-        pairs2::<ART>(di, pd, &rest[..n2], c, &mut acc, buf, lo);
-        finish_row::<ART>(di, pd, &rest[n2..], c, &acc, ai, buf, lo);
+        rest_of_row::<ART>(di, pd, &row[n4..], c, acc, ai, buf, lo);
     }
 
     /// The pairs of `pairs` (an even number) two at a time, i's terms added to the lane sums
