@@ -50,6 +50,9 @@ pub struct SimConfig {
     /// Steps between sorts of the particle table into cell order (0: never; see
     /// [`crate::systems::reorder`]).
     pub reorder_every: u64,
+    /// Particles can fail (a coupled damage law: the repulsion is in the schedule); the list
+    /// build then keeps the repulsion's short lists.
+    pub debris: bool,
     /// Pair sums in SSE2 lanes where the platform has them (`numerics.simd`).
     pub simd: bool,
     /// The lanes four pairs at a time (`numerics.avx2`, with `simd`), where this processor
@@ -196,14 +199,19 @@ pub struct NeighborList {
     pub bx_build: Vec<DVec2>,
     /// Start of each particle's row in `didx` (len n + 1).
     pub dstart: Vec<u32>,
-    /// Repulsion candidates within the list radius, any body: the invalid particles near a
-    /// valid one; every particle (valid or not) near an invalid one.
+    /// Repulsion candidates, any body, valid or not: every other particle within the
+    /// repulsion's range plus the skin (empty where no particle can fail).
     pub didx: Vec<u32>,
+    /// Rows the repulsion visits: the invalid particles and those with an invalid
+    /// candidate (set by the build, extended by [`NeighborList::mark_failed`]).
+    pub near_debris: Vec<bool>,
     /// Rebuilds so far.
     pub rebuilds: u64,
     /// Sorts of the particle table into cell order so far ([`crate::systems::reorder`]).
     pub reorders: u64,
-    /// Force a rebuild at the next step (set when validity changes).
+    /// Force a rebuild at the next step (set when the particle table is reordered or
+    /// reloaded). A failure does not need one: the passes leave invalid particles out of
+    /// the listed pairs ([`crate::systems::neighbors::PairRec`]).
     pub dirty: bool,
 }
 
@@ -226,6 +234,19 @@ impl NeighborList {
     #[inline(always)]
     pub fn debris(&self, i: usize) -> &[u32] {
         &self.didx[self.dstart[i] as usize..self.dstart[i + 1] as usize]
+    }
+
+    /// Marks particle `i`, just failed, and its repulsion candidates as rows the repulsion
+    /// visits.
+    pub fn mark_failed(&mut self, i: usize) {
+        if self.dstart.len() != self.near_debris.len() + 1 || i >= self.near_debris.len() {
+            return;
+        }
+        self.near_debris[i] = true;
+        for k in self.dstart[i] as usize..self.dstart[i + 1] as usize {
+            let j = self.didx[k] as usize;
+            self.near_debris[j] = true;
+        }
     }
 }
 

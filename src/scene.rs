@@ -261,8 +261,9 @@ pub struct Numerics {
     /// Artificial stress exponent n.
     #[serde(default = "d_as_n")]
     pub art_stress_n: f64,
-    /// Neighbour-list skin as a fraction of dx (lists are rebuilt when any particle has moved
-    /// more than half the skin).
+    /// Neighbour-list skin as a fraction of dx (lists are rebuilt when two particles, or a
+    /// particle and a boundary particle, may have closed in by more than the skin since the
+    /// last build).
     #[serde(default = "d_skin")]
     pub skin_over_dx: f64,
     /// Penalty strength of walls and punch, as a multiple of c_L² (0.25 keeps the penalty's

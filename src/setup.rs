@@ -284,6 +284,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         gradient_correction: nm.gradient_correction,
         density_diffusion: nm.density_diffusion,
         damage_coupled: nm.damage_coupling == crate::scene::DamageCoupling::Coupled,
+        debris: crate::schedule::plan(ls).has("repulsion"),
         debris_damping: nm.debris_damping,
         reorder_every: nm.reorder_every,
         simd: nm.simd && cfg!(target_arch = "x86_64"),

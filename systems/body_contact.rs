@@ -72,12 +72,16 @@ fn other_body_normal(
     kin: &[Kinematics],
     part: &[Particle],
     den: &[Density],
+    dmg: &[Damage],
     kernel: &CubicSpline,
 ) -> DVec2 {
     let xi = kin[i].x;
     let mut g = DVec2::ZERO;
     for &j in nl.cross(i) {
         let j = j as usize;
+        if !dmg[j].valid {
+            continue;
+        }
         let xij = xi - kin[j].x;
         let r = xij.length();
         if r > 0.0 && r < kernel.support() {
@@ -159,14 +163,19 @@ pub fn body_contact(
         .map(|&i| {
             let i = i as usize;
             let xi = kin[i].x;
-            let close = nl
-                .cross(i)
-                .iter()
-                .any(|&j| (xi - kin[j as usize].x).length_squared() < r0 * r0);
-            if close && dmg[i].valid {
-                (other_body_normal(i, &nl, kin, part, den, &kernel), true)
+            // Candidates that failed since the lists were built are left out (a failure
+            // does not rebuild them; see `PairRec` in systems/neighbors.rs).
+            let close = dmg[i].valid
+                && nl.cross(i).iter().any(|&j| {
+                    dmg[j as usize].valid && (xi - kin[j as usize].x).length_squared() < r0 * r0
+                });
+            if close {
+                (
+                    other_body_normal(i, &nl, kin, part, den, dmg, &kernel),
+                    true,
+                )
             } else {
-                (DVec2::ZERO, close)
+                (DVec2::ZERO, false)
             }
         })
         .collect_into_vec(found);
@@ -190,6 +199,9 @@ pub fn body_contact(
             let mut f = DVec2::ZERO;
             for &j in nl.cross(i) {
                 let j = j as usize;
+                if !dmg[j].valid {
+                    continue;
+                }
                 let e = pair_direction(xi - kin[j].x, ni, normals[j], r0);
                 if e == DVec2::ZERO {
                     continue;

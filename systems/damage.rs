@@ -15,7 +15,8 @@
 //!   past D_c (unclamped), never softens the yield stress and never invalidates a particle;
 //!   the first particle to reach D_c is kept as [`DamageLog::first_critical`];
 //! - otherwise (the paper's coupled model), once D ≥ D_c the particle becomes **invalid** (D clamped to D_c): it leaves every SPH sum
-//!   (the neighbour list is marked dirty, so it is rebuilt without it at the next step), keeps
+//!   (from the next step on the pair passes leave it out of the listed pairs, with no list
+//!   build: see `PairRec` in [`crate::systems::neighbors`]), keeps
 //!   moving ballistically with its wall contact, and pushes valid material by the repulsion
 //!   (19) of [`crate::systems::repulsion`], whose contact distance for it is
 //!   `Damage::debris_r0` = min(dx, distance to its nearest particle at failure). Each
@@ -252,8 +253,12 @@ fn add_hist(a: &mut Vec<[f64; TRIAXIALITY_BINS]>, b: &[[f64; TRIAXIALITY_BINS]])
 pub struct IsolationScratch {
     /// `NeighborList::rebuilds` at the last check.
     last_rebuild: Option<u64>,
+    /// Some particle failed since the last check.
+    pending: bool,
     /// Same-body neighbour count per particle.
     counts: Vec<u32>,
+    /// The rows that failed by damage in this step.
+    failed_now: Vec<bool>,
 }
 
 /// Accumulates damage (12), (13) from this step's plastic increment and invalidates the
@@ -385,18 +390,38 @@ pub fn damage(
         }
         return;
     }
-    // Isolated fragments, checked when the lists were rebuilt (after every failure, since
-    // a failure marks them dirty, and whenever particles moved by half the skin).
-    if scratch.last_rebuild != Some(nl.rebuilds) && nl.start.len() == dmg.len() + 1 {
+    // Isolated fragments, checked in the step after a failure and whenever the lists were
+    // rebuilt: the valid same-body neighbours within the list radius, counted over the
+    // listed pairs (a failure does not rebuild the lists). Validity is taken as it was at
+    // the start of this step: a row that failed by damage in this step still counts as its
+    // neighbours' neighbour, as in a list built at the start of the step.
+    let check = scratch.last_rebuild != Some(nl.rebuilds) || scratch.pending;
+    if check && nl.start.len() == dmg.len() + 1 {
         scratch.last_rebuild = Some(nl.rebuilds);
-        let counts = &mut scratch.counts;
+        scratch.pending = false;
+        let IsolationScratch {
+            counts, failed_now, ..
+        } = &mut *scratch;
+        failed_now.clear();
+        failed_now.resize(dmg.len(), false);
+        for f in &failed {
+            failed_now[f.0] = true;
+        }
+        let was_valid = |j: usize| dmg[j].valid || failed_now[j];
+        let r2 = cfg.list_radius() * cfg.list_radius();
         counts.clear();
         counts.resize(dmg.len(), 0);
         for i in 0..dmg.len() {
+            if !was_valid(i) {
+                continue;
+            }
             let row = &nl.pairs[nl.start[i] as usize..nl.start[i + 1] as usize];
-            counts[i] += row.len() as u32;
             for &j in row {
-                counts[j as usize] += 1;
+                let j = j as usize;
+                if was_valid(j) && (kin[i].x - kin[j].x).length_squared() < r2 {
+                    counts[i] += 1;
+                    counts[j] += 1;
+                }
             }
         }
         // Rows that failed by damage in this step are already invalid.
@@ -428,8 +453,14 @@ pub fn damage(
     let start = log.events.len();
     log.events.extend(failed.iter().map(event));
     log.events[start..].sort_by_key(|e| e.particle);
-    // The SPH lists must drop the new invalid particles before the next sums (salva #28).
-    nl.dirty = true;
+    // The pair passes drop the new invalid particles from the next sums by themselves
+    // (their NaN position in `PairRec`, systems/neighbors.rs; salva #28); the repulsion
+    // starts visiting them and their candidates, and the next step checks for isolated
+    // fragments.
+    for &(i, _, _, _) in &failed {
+        nl.mark_failed(i);
+    }
+    scratch.pending = true;
 }
 
 #[cfg(test)]

@@ -72,7 +72,7 @@ pub fn density(
     let delta = cfg.density_diffusion;
     let k = cfg.kernel;
     let h = k.h;
-    pack(kin, part, den, &mut rec);
+    pack(kin, part, den, dmg, &mut rec);
     let nl = &mut *nl;
     match (delta > 0.0, fuse) {
         #[cfg(target_arch = "x86_64")]

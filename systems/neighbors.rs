@@ -1,5 +1,7 @@
 //! Neighbour search: a cell list builds Verlet lists (radius 2h + skin) that are kept across
-//! steps until some particle has moved more than half the skin.
+//! steps until two particles, or a particle and a boundary particle, may have closed in by
+//! more than the skin: the largest particle displacement since the build plus the larger of
+//! the second largest and the largest boundary displacement.
 //!
 //! **Decision (speed)**: the cells are half the list radius and searched two to each side
 //! (25 cells of (r/2)² cover 25/36 of the area of 9 cells of r², so 30 % fewer candidates
@@ -213,30 +215,46 @@ pub fn neighbors(
     let n = kin.len();
     let radius = cfg.list_radius();
 
+    // A listed pair can come within the support only once the two have moved closer by
+    // more than the skin: particles i and j by at most d₁ + d₂ (the two largest particle
+    // displacements since the build), a particle and a boundary particle by d₁ + b₁.
     let needs_rebuild = nl.dirty || nl.x_build.len() != n || nl.bx_build.len() != snap.x.len() || {
-        let dmax = kin
+        let (d1, d2) = kin
             .par_iter()
             .zip(nl.x_build.par_iter())
-            .map(|(k, x0)| (k.x - *x0).length_squared())
-            .reduce(|| 0.0, f64::max)
-            .sqrt();
-        let bmax = snap
+            .map(|(k, x0)| ((k.x - *x0).length_squared(), 0.0))
+            .reduce(|| (0.0, 0.0), top_two);
+        let b1 = snap
             .x
             .iter()
             .zip(nl.bx_build.iter())
             .map(|(x, x0)| (*x - *x0).length_squared())
-            .fold(0.0, f64::max)
-            .sqrt();
-        2.0 * dmax.max(bmax) + dmax.min(bmax) > cfg.skin || !dmax.is_finite()
+            .fold(0.0, f64::max);
+        let (d1, d2, b1) = (d1.sqrt(), d2.sqrt(), b1.sqrt());
+        d1 + d2.max(b1) > cfg.skin || !d1.is_finite()
     };
 
     if needs_rebuild {
         // The skin test covers the repulsion's candidates as it covers the SPH pairs.
-        let debris_radius = (crate::systems::repulsion::range(cfg.dx) + cfg.skin).min(radius);
+        // Short lists only where particles can fail (the repulsion is in the schedule).
+        let debris_radius = if cfg.debris {
+            (crate::systems::repulsion::range(cfg.dx) + cfg.skin).min(radius)
+        } else {
+            0.0
+        };
         rebuild(&mut nl, kin, part, dmg, &snap.x, radius, debris_radius);
     }
     // Positions have moved since the kernel values were stored.
     nl.active_fresh = false;
+}
+
+/// The two largest of two (largest, second largest) pairs; NaN propagates into the first.
+fn top_two(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    if a.0.is_nan() || b.0.is_nan() {
+        return (f64::NAN, 0.0);
+    }
+    let (hi, lo) = if a.0 >= b.0 { (a, b) } else { (b, a) };
+    (hi.0, hi.1.max(lo.0))
 }
 
 /// A particle as the list build tests it, in cell order.
@@ -295,13 +313,12 @@ fn rebuild(
     };
     let other =
         |i: usize, bi: u16, c: &Slot| c.valid && c.body != bi && (x[i] - c.x).length_squared() < r2;
-    // Repulsion candidates (systems/repulsion.rs): invalid j near a valid i; any j near an
-    // invalid i.
+    // Repulsion candidates (systems/repulsion.rs): every other particle within the
+    // repulsion's range plus the skin, valid or not, so that a failure needs no new lists
+    // (the repulsion keeps the pairs with an invalid particle).
     let rd2 = debris_radius * debris_radius;
-    let debris = |i: usize, c: &Slot| {
-        c.j as usize != i && !(dmg[i].valid && c.valid) && (x[i] - c.x).length_squared() < rd2
-    };
-    let any_invalid = dmg.iter().any(|d| !d.valid);
+    let debris = |i: usize, c: &Slot| c.j as usize != i && (x[i] - c.x).length_squared() < rd2;
+    let short = debris_radius > 0.0;
     // One pass over the candidates: each fixed chunk of rows fills its own lists (SPH half
     // list, repulsion candidates, other bodies, boundary particles) with its rows' lengths;
     // then the chunks are copied into place. The lists are those of a count-then-fill build,
@@ -325,7 +342,7 @@ fn rebuild(
                         out.lists[1].push(cand.j);
                         k[1] += 1;
                     }
-                    if any_invalid && debris(i, cand) {
+                    if short && debris(i, cand) {
                         out.lists[3].push(cand.j);
                         k[3] += 1;
                     }
@@ -407,10 +424,28 @@ fn rebuild(
         });
     }
     nl.build_chunks = parts;
+    mark_near_debris(nl, dmg);
     nl.x_build = x;
     nl.bx_build = bx.to_vec();
     nl.rebuilds += 1;
     nl.dirty = false;
+}
+
+/// `NeighborList::near_debris` from the repulsion candidates: the invalid particles and
+/// those with an invalid candidate.
+fn mark_near_debris(nl: &mut NeighborList, dmg: &[Damage]) {
+    let n = dmg.len();
+    let mut near = std::mem::take(&mut nl.near_debris);
+    near.clear();
+    if nl.dstart.len() == n + 1 && dmg.iter().any(|d| !d.valid) {
+        (0..n)
+            .into_par_iter()
+            .map(|i| !dmg[i].valid || nl.debris(i).iter().any(|&j| !dmg[j as usize].valid))
+            .collect_into_vec(&mut near);
+    } else {
+        near.resize(n, false);
+    }
+    nl.near_debris = near;
 }
 
 /// Rows per chunk of the list build (fixed, so the lists do not depend on the thread count).
@@ -451,10 +486,20 @@ fn compressed_rows(counts: &[[u32; 4]], k: usize, start: &mut Vec<u32>, idx: &mu
 
 /// What a particle brings to the density and strain-rate pair sums, packed in one cache line
 /// so that a neighbour costs one gather instead of three components.
+///
+/// **Decision (speed): a failure does not rebuild the lists.** An invalid particle's
+/// position here is NaN, so every listed pair with it fails the passes' `r² < (2h)²` test
+/// (NaN compares false) and leaves the sums as a list built without it would, at no cost
+/// in the pair loops. Before, each step with a failure forced a list build. With the
+/// displacement bound of [`neighbors`] (d₁ + max(d₂, b₁) instead of 2 max(d, b) + min(d, b))
+/// the whole fe_can run went from 6,665 builds to 3,089 and from 275.8 s to 250.4 s
+/// (2 threads, alone, in turn; results change in the last bits, so the crack pattern
+/// changes as a change of build changes it). The repulsion's short lists hold every
+/// particle for that reason, and body contact skips invalid candidates.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(align(64))]
 pub struct PairRec {
-    /// Position.
+    /// Position; NaN for an invalid particle.
     pub x: DVec2,
     /// Velocity.
     pub v: DVec2,
@@ -471,13 +516,14 @@ pub fn pack(
     kin: &[Kinematics],
     part: &[Particle],
     den: &[crate::components::Density],
+    dmg: &[Damage],
     out: &mut Vec<PairRec>,
 ) {
     out.resize(kin.len(), PairRec::default());
     out.par_iter_mut().enumerate().for_each(|(i, r)| {
         let (m, rho) = (part[i].mass, den[i].rho);
         *r = PairRec {
-            x: kin[i].x,
+            x: if dmg[i].valid { kin[i].x } else { DVec2::NAN },
             v: kin[i].v,
             m,
             rho,

@@ -62,8 +62,10 @@
 //! leap-frog limit. ζ = 0 gives the elastic law bit for bit.
 //!
 //! Pairs: the neighbour list keeps, beside the SPH and contact lists, the repulsion candidates
-//! within [`range`] + skin (`NeighborList::{dstart, didx}`): the invalid particles near each
-//! valid one and every particle near an invalid one. Each particle then gathers its own
+//! within [`range`] + skin (`NeighborList::{dstart, didx}`): every other particle, valid or
+//! not, so that a failure needs no new lists; a valid particle takes its invalid candidates,
+//! an invalid one all of them, and only the rows marked `NeighborList::near_debris` are
+//! visited. Each particle then gathers its own
 //! acceleration, the reactions included, with no write to a neighbour. **Decision (speed)**:
 //! before, the system hashed the invalid particles into cells every step and every particle
 //! looked up its 3 × 3 cells: 15.5 % of a fe_can run's system time once 2,500 particles had
@@ -142,26 +144,30 @@ pub fn repulsion(
         let r = dmg[j].debris_r0;
         if r > 0.0 { r.min(r0) } else { r0 }
     };
-    // Candidates from the neighbour list: the invalid particles near a valid one, every
-    // particle near an invalid one. A particle that failed in this step's damage system is
-    // not in them before the next rebuild (its failure marks the list dirty); its contact
+    // Candidates from the neighbour list: every particle within the range plus the skin,
+    // of which a valid particle takes the invalid ones and an invalid particle all; only the
+    // rows marked `near_debris` (invalid, or with an invalid candidate) are visited. A
+    // particle that failed in this step's damage system is in them at once; its contact
     // distance is its nearest spacing at this step's positions, so it exerts no force yet.
-    if nl.dstart.len() != kin.len() + 1 {
+    if nl.dstart.len() != kin.len() + 1 || nl.near_debris.len() != kin.len() {
         return;
     }
     // Each particle gathers its own acceleration: the push on a valid particle; on an
     // invalid one the reactions of the valid particles it pushes (aⱼ −= (mᵢ/mⱼ) fᵢⱼ, the
     // same fᵢⱼ bit for bit) and the debris–debris force with the reduced mass.
     acc.par_iter_mut().enumerate().for_each(|(i, out)| {
-        let row = nl.debris(i);
-        if row.is_empty() || part[i].fixed {
+        if !nl.near_debris[i] || part[i].fixed {
             return;
         }
+        let row = nl.debris(i);
         let (xi, vi) = (kin[i].x, kin[i].v);
         let mut a = DVec2::ZERO;
         if dmg[i].valid {
             for &j in row {
                 let j = j as usize;
+                if dmg[j].valid {
+                    continue;
+                }
                 // The reaction below evaluates the same xᵢⱼ (valid minus invalid), so one
                 // fixed direction for coincident points is antisymmetric already.
                 if let Some(f) = pair(xi - kin[j].x, vi - kin[j].v, mat[i].cl, r0_of(j), DVec2::X) {

@@ -84,7 +84,7 @@ pub fn strain_rate(
         // Summed and written by the density pass.
         return;
     }
-    pack(kin, part, den, &mut rec);
+    pack(kin, part, den, dmg, &mut rec);
     sums::<true>(&nl, &rec, cfg.kernel, &mut scr);
     // The momentum equation of this step uses the same corrected kernel gradient.
     let mut lcorr = std::mem::take(&mut nl.lcorr);
@@ -122,7 +122,8 @@ fn sums<const CORRECT: bool>(
             let rj = &rec[j];
             let xij = ri.x - rj.x;
             let r2 = xij.length_squared();
-            if r2 >= r2max {
+            // A pair with an invalid particle has a NaN distance (see `PairRec`).
+            if r2 >= r2max || r2.is_nan() {
                 return;
             }
             let (_, f) = k.w_and_f(r2);

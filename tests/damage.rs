@@ -1,5 +1,7 @@
 //! Damage (12), (13) and the repulsion (19) of invalid particles, through the real systems.
 
+mod common;
+
 use bevy_ecs::prelude::*;
 use ecap_ecs::components::*;
 use ecap_ecs::kernel::CubicSpline;
@@ -47,7 +49,8 @@ fn damage_world(entries: Vec<(String, MaterialSpec)>, damage_coupled: bool) -> W
 
 /// physics.md §9 "single-point damage": at constant η and a constant plastic increment per
 /// step, D = D_c(ε_p − ε_d)/(ε_f − ε_d) and the particle becomes invalid when ε_p reaches
-/// ε_f(η), to one increment; the event is logged and the neighbour list is marked dirty.
+/// ε_f(η), to one increment; the event is logged (and the neighbour list is not marked for a
+/// rebuild).
 #[test]
 fn single_point_damage_reaches_critical_exactly_at_fracture_strain() {
     let names = ["pure_mg_calibrated", "armco_iron_jc1985", "al2024_paper"];
@@ -133,11 +136,10 @@ fn single_point_damage_reaches_critical_exactly_at_fracture_strain() {
                 }
             }
         }
-        assert_eq!(
-            world.resource::<NeighborList>().dirty,
-            newly > 0,
-            "step {step}"
-        );
+        // A failure does not force a list build (the pair passes leave invalid particles
+        // out by themselves).
+        assert!(!world.resource::<NeighborList>().dirty, "step {step}");
+        let _ = newly;
         if failed_at.iter().all(Option::is_some) {
             break;
         }
@@ -446,6 +448,7 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         debris_damping: 0.0,
         density_diffusion: 0.0,
         damage_coupled,
+        debris: damage_coupled,
         dt_collapse_fraction: 1e-3,
         reorder_every: 0,
         simd: true,
@@ -708,4 +711,121 @@ fn debris_contact_damping_removes_the_rebound() {
     );
     let spec: ecap_ecs::scene::Numerics = ron::from_str("Numerics(dx: 0.001)").expect("defaults");
     assert_eq!(spec.debris_damping, 1.0);
+}
+
+/// A particle that fails between two list builds leaves the SPH sums at once, as a list built
+/// without it would: segal (dx = 1 mm) is run in two copies to a forced build at step 3,000,
+/// one particle in the middle of the billet is made invalid after step 3,001 in both, and
+/// one copy rebuilds its lists at the next step while the other keeps the lists of step 301. The
+/// rebuilt list holds the same pairs in the same order less the invalid particle's (nothing
+/// crossed a cell in one step), so the two copies must agree to the bit over the next steps:
+/// positions, velocities, densities and stresses with `==`. The copy that kept its lists must
+/// not have rebuilt them (else the test proves nothing).
+#[test]
+fn an_invalid_particle_leaves_the_pair_sums_without_a_rebuild() {
+    let load = || {
+        common::load(
+            "verification/segal.ron",
+            &[("numerics.dx", "0.001"), ("numerics.reorder_every", "0")],
+        )
+    };
+    let mut a = Simulation::new(load());
+    let mut b = Simulation::new(load());
+    for step in 0..3001 {
+        if step == 3000 {
+            a.world.resource_mut::<NeighborList>().dirty = true;
+            b.world.resource_mut::<NeighborList>().dirty = true;
+        }
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    // The particle nearest the billet's centre.
+    let s = a.state_in_table_order();
+    let c = s.x.iter().copied().sum::<DVec2>() / s.x.len() as f64;
+    let row = (0..s.x.len())
+        .min_by(|&i, &j| (s.x[i] - c).length().total_cmp(&(s.x[j] - c).length()))
+        .unwrap();
+    for sim in [&mut a, &mut b] {
+        let mut q = sim.world.query::<&mut Damage>();
+        let mut rows: Vec<Mut<Damage>> = q.iter_mut(&mut sim.world).collect();
+        rows[row].valid = false;
+    }
+    b.world.resource_mut::<NeighborList>().dirty = true;
+    let built = a.world.resource::<NeighborList>().rebuilds;
+    for _ in 0..5 {
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    assert_eq!(
+        a.world.resource::<NeighborList>().rebuilds,
+        built,
+        "the copy that keeps its lists rebuilt them"
+    );
+    assert!(b.world.resource::<NeighborList>().rebuilds > built);
+    let (sa, sb) = (a.state_in_table_order(), b.state_in_table_order());
+    assert!(sa.v.iter().any(|v| v.length() > 1.0), "nothing moved");
+    assert_eq!(sa.x, sb.x, "positions differ");
+    assert_eq!(sa.v, sb.v, "velocities differ");
+    assert_eq!(sa.rho, sb.rho, "densities differ");
+    assert_eq!(sa.tau, sb.tau, "stresses differ");
+}
+
+/// A particle that fails between two list builds is pushed by, and pushes, its neighbours at
+/// once: the lists keep every particle within the repulsion's range plus the skin, and the
+/// failure marks the rows to visit (`NeighborList::mark_failed`, as the damage system does).
+/// The accelerations equal those of lists built with the particles already invalid.
+#[test]
+fn a_failure_between_builds_is_repelled_at_once() {
+    let dx = 2.5e-4;
+    let r0 = R0_OVER_DX * dx;
+    let spec = lookup("pure_mg_calibrated").unwrap();
+    let dir = DVec2::new(1.0, 1.0).normalize();
+    let xj = DVec2::new(0.01, 0.02);
+    let pts = [
+        (xj, false),
+        (xj + 0.5 * r0 * dir, true),
+        (xj + 0.99 * r0 * DVec2::Y, true),
+        (xj + 1.01 * r0 * DVec2::X, true),
+        (xj - 0.6 * r0 * dir, false),
+    ];
+    let world_with = |valid_at_start: bool| {
+        let mut world = repulsion_world(dx);
+        for (k, (x, valid)) in pts.iter().enumerate() {
+            let mut b = bundle(k as u32, 0, &spec, *x, DVec2::ZERO);
+            b.damage.valid = *valid || valid_at_start;
+            b.particle.mass *= 1.0 + k as f64;
+            world.spawn(b);
+        }
+        world
+    };
+    let mut reference = world_with(false);
+    repulsion_schedule().run(&mut reference);
+    let expected = accelerations(&mut reference);
+    assert!(expected[1].length() > 0.0);
+
+    let mut world = world_with(true);
+    let mut sched = repulsion_schedule();
+    sched.run(&mut world);
+    assert!(accelerations(&mut world).iter().all(|a| *a == DVec2::ZERO));
+    let built = world.resource::<NeighborList>().rebuilds;
+    {
+        let mut q = world.query::<(&Particle, &mut Damage)>();
+        for (p, mut d) in q.iter_mut(&mut world) {
+            d.valid = pts[p.id as usize].1;
+        }
+    }
+    let rows: Vec<usize> = {
+        let mut q = world.query::<(&Particle, &Damage)>();
+        q.iter(&world)
+            .enumerate()
+            .filter(|(_, (_, d))| !d.valid)
+            .map(|(r, _)| r)
+            .collect()
+    };
+    for r in rows {
+        world.resource_mut::<NeighborList>().mark_failed(r);
+    }
+    sched.run(&mut world);
+    assert_eq!(world.resource::<NeighborList>().rebuilds, built);
+    assert_eq!(accelerations(&mut world), expected);
 }
