@@ -180,7 +180,9 @@ pub struct NeighborList {
     pub x_build: Vec<DVec2>,
     /// Cross-body slots per particle.
     pub cstride: usize,
-    /// The particles with at least one contact candidate (`ccount > 0`), ascending.
+    /// The particles with a contact candidate within body contact's range plus the skin at
+    /// the build ([`crate::systems::body_contact::range`]), ascending: the only rows that
+    /// can come within the range before the next build.
     pub cross_rows: Vec<u32>,
     /// Cross-body (contact) neighbour count per particle: valid particles of other bodies
     /// within the list radius.

@@ -120,6 +120,11 @@ pub fn pair_direction(rel: DVec2, ni: DVec2, nj: DVec2, r0: f64) -> DVec2 {
     linear_penalty(r, r0) * e
 }
 
+/// The contact distance r₀ of body contact: one particle spacing.
+pub fn range(dx: f64) -> f64 {
+    dx
+}
+
 /// Adds the body–body penalty accelerations.
 pub fn body_contact(
     mut q: Query<(
@@ -142,10 +147,14 @@ pub fn body_contact(
     }
     let acc = acc.bypass_change_detection();
     let kernel = cfg.kernel;
-    let r0 = cfg.dx;
+    let r0 = range(cfg.dx);
     let k = cfg.wall_penalty;
-    // Only the particles with contact candidates take part (a third of fe_can's): the
-    // loops run over them alone, so the threads share the work that exists.
+    // Only the particles with a contact candidate within r₀ plus the skin at the last list
+    // build take part: no other row can have one within r₀ now (the build's skin bound).
+    // **Decision (speed)**: before, every row with a candidate within the list radius
+    // (2,014 rows and 16,206 candidates in fe_can's frame at t = 1.22 ms) was tested each
+    // step; within r₀ + skin there are 596 rows (8,420 candidates), of which 460 have one
+    // within r₀. The same rows find a neighbour within r₀, so the results are the same.
     let rows = &nl.cross_rows;
     let ContactScratch {
         normals,
@@ -153,9 +162,10 @@ pub fn body_contact(
         close_rows,
         forces,
     } = &mut *scratch;
-    // Only the rows' entries are read (a candidate j of row i has i among its own
-    // candidates, so it is a row too), and every row's entry is written below: the other
-    // entries may keep stale values, and the vector is not cleared each step.
+    // Only the close rows' candidates within r₀ read their normal, and such a candidate
+    // is a close row too (within r₀ of i now, so within r₀ + skin at the build), whose
+    // entry is written below: the other entries may keep stale values, and the vector is
+    // not cleared each step.
     normals.resize(kin.len(), DVec2::ZERO);
     // A normal is needed only where some other-body particle is within r₀ (the pair force is
     // zero beyond it, and a pair within r₀ is within r₀ for both sides).

@@ -242,7 +242,15 @@ pub fn neighbors(
         } else {
             0.0
         };
-        rebuild(&mut nl, kin, part, dmg, &snap.x, radius, debris_radius);
+        let contact_radius = crate::systems::body_contact::range(cfg.dx) + cfg.skin;
+        rebuild(
+            &mut nl,
+            kin,
+            part,
+            dmg,
+            &snap.x,
+            [radius, debris_radius, contact_radius],
+        );
     }
     // Positions have moved since the kernel values were stored.
     nl.active_fresh = false;
@@ -272,8 +280,7 @@ fn rebuild(
     part: &[Particle],
     dmg: &[Damage],
     bx: &[DVec2],
-    radius: f64,
-    debris_radius: f64,
+    [radius, debris_radius, contact_radius]: [f64; 3],
 ) {
     let n = kin.len();
     let x: Vec<DVec2> = kin.iter().map(|k| k.x).collect();
@@ -319,6 +326,7 @@ fn rebuild(
     let rd2 = debris_radius * debris_radius;
     let debris = |i: usize, c: &Slot| c.j as usize != i && (x[i] - c.x).length_squared() < rd2;
     let short = debris_radius > 0.0;
+    let rc2 = contact_radius * contact_radius;
     // One pass over the candidates: each fixed chunk of rows fills its own lists (SPH half
     // list, repulsion candidates, other bodies, boundary particles) with its rows' lengths;
     // then the chunks are copied into place. The lists are those of a count-then-fill build,
@@ -330,6 +338,7 @@ fn rebuild(
         for i in c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n) {
             let mut k = [0u32; 4];
             let mut reach = i as u32;
+            let mut near = false;
             let bi = part[i].body;
             if dmg[i].valid {
                 grid.for_near_slots(x[i], |s| {
@@ -341,6 +350,7 @@ fn rebuild(
                     } else if other(i, bi, cand) {
                         out.lists[1].push(cand.j);
                         k[1] += 1;
+                        near |= (x[i] - cand.x).length_squared() < rc2;
                     }
                     if short && debris(i, cand) {
                         out.lists[3].push(cand.j);
@@ -364,6 +374,7 @@ fn rebuild(
             });
             out.counts.push(k);
             out.reach.push(reach);
+            out.near.push(near);
         }
     });
     let counts: Vec<[u32; 4]> = parts
@@ -377,8 +388,14 @@ fn rebuild(
     nl.ccount.clear();
     nl.ccount.extend(counts.iter().map(|c| c[1]));
     nl.cross_rows.clear();
-    nl.cross_rows
-        .extend((0..n as u32).filter(|&i| counts[i as usize][1] > 0));
+    nl.cross_rows.extend(
+        parts
+            .iter()
+            .flat_map(|p| p.near.iter())
+            .enumerate()
+            .filter(|(_, near)| **near)
+            .map(|(i, _)| i as u32),
+    );
     nl.bcount.clear();
     nl.bcount.extend(counts.iter().map(|c| c[2]));
     compressed_rows(&counts, 0, &mut nl.start, &mut nl.pairs);
@@ -459,6 +476,8 @@ pub struct ChunkLists {
     lists: [Vec<u32>; 4],
     counts: Vec<[u32; 4]>,
     reach: Vec<u32>,
+    /// The row has another body's particle within body contact's range plus the skin.
+    near: Vec<bool>,
 }
 
 impl ChunkLists {
@@ -468,6 +487,7 @@ impl ChunkLists {
         }
         self.counts.clear();
         self.reach.clear();
+        self.near.clear();
     }
 }
 
