@@ -160,7 +160,10 @@ pub struct ActivePair {
 pub struct NeighborList {
     /// Start of each particle's row in `pairs` (len n + 1).
     pub start: Vec<u32>,
-    /// Same-body neighbours `j > i` (table rows).
+    /// Same-body neighbours `j > i` (table rows), both valid at the build. A particle that
+    /// failed since the build stays listed until the next one: a pass over these pairs
+    /// skips the invalid ones itself (the shipped passes do it through the NaN position of
+    /// [`crate::systems::neighbors::PairRec`]).
     pub pairs: Vec<u32>,
     /// max(i, listed j) per particle.
     pub reach: Vec<u32>,
@@ -187,7 +190,7 @@ pub struct NeighborList {
     /// Cross-body (contact) neighbour count per particle: valid particles of other bodies
     /// within the list radius.
     pub ccount: Vec<u32>,
-    /// Cross-body neighbour indices (table rows).
+    /// Cross-body neighbour indices (table rows), valid at the build (see `pairs`).
     pub cidx: Vec<u32>,
     /// Boundary slots per particle.
     pub bstride: usize,
