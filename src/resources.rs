@@ -198,6 +198,10 @@ pub struct NeighborList {
     pub bcount: Vec<u32>,
     /// Boundary neighbour indices.
     pub bidx: Vec<u32>,
+    /// The particle had a boundary particle within the wall laws' reach plus the skin at
+    /// the build ([`crate::systems::wall_contact::reach`]): the only rows the wall contact and
+    /// the wall guard can act on before the next build.
+    pub near_wall: Vec<bool>,
     /// The list build's per-chunk buffers, kept across builds.
     pub build_chunks: Vec<crate::systems::neighbors::ChunkLists>,
     /// Boundary positions at the last rebuild.

@@ -243,13 +243,14 @@ pub fn neighbors(
             0.0
         };
         let contact_radius = crate::systems::body_contact::range(cfg.dx) + cfg.skin;
+        let wall_radius = crate::systems::wall_contact::reach(&cfg) + cfg.skin;
         rebuild(
             &mut nl,
             kin,
             part,
             dmg,
             &snap.x,
-            [radius, debris_radius, contact_radius],
+            [radius, debris_radius, contact_radius, wall_radius],
         );
     }
     // Positions have moved since the kernel values were stored.
@@ -280,7 +281,7 @@ fn rebuild(
     part: &[Particle],
     dmg: &[Damage],
     bx: &[DVec2],
-    [radius, debris_radius, contact_radius]: [f64; 3],
+    [radius, debris_radius, contact_radius, wall_radius]: [f64; 4],
 ) {
     let n = kin.len();
     let x: Vec<DVec2> = kin.iter().map(|k| k.x).collect();
@@ -327,6 +328,7 @@ fn rebuild(
     let debris = |i: usize, c: &Slot| c.j as usize != i && (x[i] - c.x).length_squared() < rd2;
     let short = debris_radius > 0.0;
     let rc2 = contact_radius * contact_radius;
+    let rw2 = wall_radius * wall_radius;
     // One pass over the candidates: each fixed chunk of rows fills its own lists (SPH half
     // list, repulsion candidates, other bodies, boundary particles) with its rows' lengths;
     // then the chunks are copied into place. The lists are those of a count-then-fill build,
@@ -366,15 +368,19 @@ fn rebuild(
                     }
                 });
             }
+            let mut near_wall = false;
             bgrid.for_near(x[i], |b| {
-                if (x[i] - bx[b]).length_squared() < r2 {
+                let d2 = (x[i] - bx[b]).length_squared();
+                if d2 < r2 {
                     out.lists[2].push(b as u32);
                     k[2] += 1;
+                    near_wall |= d2 < rw2;
                 }
             });
             out.counts.push(k);
             out.reach.push(reach);
             out.near.push(near);
+            out.near_wall.push(near_wall);
         }
     });
     let counts: Vec<[u32; 4]> = parts
@@ -398,6 +404,9 @@ fn rebuild(
     );
     nl.bcount.clear();
     nl.bcount.extend(counts.iter().map(|c| c[2]));
+    nl.near_wall.clear();
+    nl.near_wall
+        .extend(parts.iter().flat_map(|p| p.near_wall.iter().copied()));
     compressed_rows(&counts, 0, &mut nl.start, &mut nl.pairs);
     compressed_rows(&counts, 3, &mut nl.dstart, &mut nl.didx);
     // At least one slot per particle, so that the chunked loops below see every particle.
@@ -478,6 +487,8 @@ pub struct ChunkLists {
     reach: Vec<u32>,
     /// The row has another body's particle within body contact's range plus the skin.
     near: Vec<bool>,
+    /// The row has a boundary particle within the wall laws' reach plus the skin.
+    near_wall: Vec<bool>,
 }
 
 impl ChunkLists {
@@ -488,6 +499,7 @@ impl ChunkLists {
         self.counts.clear();
         self.reach.clear();
         self.near.clear();
+        self.near_wall.clear();
     }
 }
 

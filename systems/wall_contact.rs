@@ -91,6 +91,15 @@ pub fn wall_contact(
     }
 }
 
+/// The farthest a boundary particle can be from a particle it acts on, m: a face pushes within
+/// r₀ along its normal and one spacing along the face, a corner within r₀; the wall guard
+/// tests the die particles within one spacing.
+pub fn reach(cfg: &SimConfig) -> f64 {
+    (cfg.wall_range * cfg.wall_range + cfg.dx * cfg.dx)
+        .sqrt()
+        .max(cfg.dx)
+}
+
 /// Constants of the contact law.
 struct Law {
     r0: f64,
@@ -123,12 +132,15 @@ fn contacts<const FRICTION: bool>(
         .enumerate()
         .map(|(c, rows)| {
             let mut f = vec![DVec2::ZERO; nb];
-            if nl.bcount.is_empty() {
+            if nl.bcount.is_empty() || nl.near_wall.len() != nl.bcount.len() {
                 return f;
             }
             for (k, out) in rows.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
-                if part[i].fixed {
+                // **Decision (speed)**: only the rows with a boundary particle within the
+                // laws' reach plus the skin at the build can feel one (the build's skin
+                // bound); the others add nothing to the sums. The same bits.
+                if part[i].fixed || !nl.near_wall[i] {
                     continue;
                 }
                 let (xi, vi) = (kin[i].x, kin[i].v);

@@ -67,7 +67,7 @@ pub fn wall_guard(
     let Some((part, mut kin)) = particle_table!(q) else {
         return;
     };
-    if nl.bcount.len() != part.len() {
+    if nl.bcount.len() != part.len() || nl.near_wall.len() != part.len() {
         return;
     }
     let kin = kin.bypass_change_detection();
@@ -77,7 +77,9 @@ pub fn wall_guard(
         .par_iter_mut()
         .enumerate()
         .filter_map(|(i, k)| {
-            if part[i].fixed {
+            // Only rows with a boundary particle within one spacing plus the skin at the
+            // build can be behind a die particle within one spacing now.
+            if part[i].fixed || !nl.near_wall[i] {
                 return None;
             }
             // Cheap test: behind the surface of a listed die particle within one spacing.
