@@ -186,7 +186,7 @@ pub struct NeighborList {
     /// The particles with a contact candidate within body contact's range plus the skin at
     /// the build ([`crate::systems::body_contact::range`]), ascending: the only rows that
     /// can come within the range before the next build.
-    pub cross_rows: Vec<u32>,
+    pub contact_rows: Vec<u32>,
     /// Cross-body (contact) neighbour count per particle: valid particles of other bodies
     /// within the list radius.
     pub ccount: Vec<u32>,

@@ -155,7 +155,7 @@ pub fn body_contact(
     // (2,014 rows and 16,206 candidates in fe_can's frame at t = 1.22 ms) was tested each
     // step; within r₀ + skin there are 596 rows (8,420 candidates), of which 460 have one
     // within r₀. The same rows find a neighbour within r₀, so the results are the same.
-    let rows = &nl.cross_rows;
+    let rows = &nl.contact_rows;
     let ContactScratch {
         normals,
         found,

@@ -316,16 +316,16 @@ fn rebuild(
             }
         })
         .collect();
-    let same = |i: usize, bi: u16, c: &Slot| {
-        c.j as usize > i && c.valid && c.body == bi && (x[i] - c.x).length_squared() < r2
+    // Each test gets the candidate's squared distance `d2` from row i.
+    let same = |i: usize, bi: u16, c: &Slot, d2: f64| {
+        c.j as usize > i && c.valid && c.body == bi && d2 < r2
     };
-    let other =
-        |i: usize, bi: u16, c: &Slot| c.valid && c.body != bi && (x[i] - c.x).length_squared() < r2;
+    let other = |bi: u16, c: &Slot, d2: f64| c.valid && c.body != bi && d2 < r2;
     // Repulsion candidates (systems/repulsion.rs): every other particle within the
     // repulsion's range plus the skin, valid or not, so that a failure needs no new lists
     // (the repulsion keeps the pairs with an invalid particle).
     let rd2 = debris_radius * debris_radius;
-    let debris = |i: usize, c: &Slot| c.j as usize != i && (x[i] - c.x).length_squared() < rd2;
+    let debris = |i: usize, c: &Slot, d2: f64| c.j as usize != i && d2 < rd2;
     let short = debris_radius > 0.0;
     let rc2 = contact_radius * contact_radius;
     let rw2 = wall_radius * wall_radius;
@@ -345,16 +345,17 @@ fn rebuild(
             if dmg[i].valid {
                 grid.for_near_slots(x[i], |s| {
                     let cand = &slots[s];
-                    if same(i, bi, cand) {
+                    let d2 = (x[i] - cand.x).length_squared();
+                    if same(i, bi, cand, d2) {
                         out.lists[0].push(cand.j);
                         k[0] += 1;
                         reach = reach.max(cand.j);
-                    } else if other(i, bi, cand) {
+                    } else if other(bi, cand, d2) {
                         out.lists[1].push(cand.j);
                         k[1] += 1;
-                        near |= (x[i] - cand.x).length_squared() < rc2;
+                        near |= d2 < rc2;
                     }
-                    if short && debris(i, cand) {
+                    if short && debris(i, cand, d2) {
                         out.lists[3].push(cand.j);
                         k[3] += 1;
                     }
@@ -362,7 +363,7 @@ fn rebuild(
             } else {
                 grid.for_near_slots(x[i], |s| {
                     let cand = &slots[s];
-                    if debris(i, cand) {
+                    if debris(i, cand, (x[i] - cand.x).length_squared()) {
                         out.lists[3].push(cand.j);
                         k[3] += 1;
                     }
@@ -393,8 +394,8 @@ fn rebuild(
     nl.bstride = bstride;
     nl.ccount.clear();
     nl.ccount.extend(counts.iter().map(|c| c[1]));
-    nl.cross_rows.clear();
-    nl.cross_rows.extend(
+    nl.contact_rows.clear();
+    nl.contact_rows.extend(
         parts
             .iter()
             .flat_map(|p| p.near.iter())

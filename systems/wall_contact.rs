@@ -91,13 +91,11 @@ pub fn wall_contact(
     }
 }
 
-/// The farthest a boundary particle can be from a particle it acts on, m: a face pushes within
-/// r₀ along its normal and one spacing along the face, a corner within r₀; the wall guard
-/// tests the die particles within one spacing.
+/// The farthest a boundary particle can be from a particle it acts on, m: √(r₀² + dx²), as a
+/// face pushes within r₀ along its normal and one spacing along the face, a corner within
+/// r₀; it covers the wall guard's test of the die particles within one spacing.
 pub fn reach(cfg: &SimConfig) -> f64 {
-    (cfg.wall_range * cfg.wall_range + cfg.dx * cfg.dx)
-        .sqrt()
-        .max(cfg.dx)
+    (cfg.wall_range * cfg.wall_range + cfg.dx * cfg.dx).sqrt()
 }
 
 /// Constants of the contact law.
