@@ -285,72 +285,82 @@ pub fn damage(
     };
     let dmg = dmg.bypass_change_detection();
     let coupled = cfg.damage_coupled;
-    let pass = dmg
-        .par_iter_mut()
-        .with_min_len(1024)
-        .enumerate()
-        .fold(Pass::default, |mut acc, (i, d)| {
-            let s = &st[i];
-            if !d.valid || s.dep <= 0.0 {
-                return acc;
-            }
-            let spec = &mats.entries[mat[i].id as usize].1;
-            let Some(law) = spec.damage.as_ref() else {
-                return acc;
-            };
-            let eta = triaxiality(den[i].p, s.seq, mat[i].shear);
-            let ratio = s.eps_rate / ref_rate(spec);
-            let (dd, eps_f) = damage_increment(
-                law,
-                s.eps_p,
-                s.dep,
-                eta,
-                ratio,
-                spec.homologous_temperature(),
-            );
-            let (lo, hi) = law.triaxiality_range;
-            acc.outside += u64::from(eta < lo || eta > hi);
-            acc.eta = Some(
-                acc.eta
-                    .map_or((eta, eta), |(a, b)| (a.min(eta), b.max(eta))),
-            );
-            let b = part[i].body as usize;
-            if acc.by_body.len() <= b {
-                acc.by_body.resize(b + 1, [0.0; 3]);
-            }
-            let sums = &mut acc.by_body[b];
-            sums[0] += s.dep;
-            sums[1] += eta * s.dep;
-            if eta > 0.0 {
-                sums[2] += s.dep;
-            }
-            if acc.hist.len() <= b {
-                acc.hist.resize(b + 1, [0.0; TRIAXIALITY_BINS]);
-            }
-            acc.hist[b][eta_bin(eta)] += s.dep;
-            let before = d.d;
-            if !coupled {
-                // Where the written law gives ε_f ≤ ε_d (ΔD = +∞) the criterion is met at
-                // once: D reads D_c, not +∞ (which summary.json could not even write).
-                d.d = if dd.is_finite() {
-                    d.d + dd
-                } else {
-                    d.d.max(law.critical_damage)
-                };
-                if before < law.critical_damage && d.d >= law.critical_damage {
-                    acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
-                }
+    // Each fixed chunk of rows sums into its own `Pass` and the chunks are merged in order, so
+    // that the log's sums have the same bits on any number of threads (a rayon fold adds
+    // where the scheduler splits).
+    const CHUNK: usize = 1024;
+    let one = |acc: &mut Pass, i: usize, d: &mut Damage| {
+        let s = &st[i];
+        if !d.valid || s.dep <= 0.0 {
+            return;
+        }
+        let spec = &mats.entries[mat[i].id as usize].1;
+        let Some(law) = spec.damage.as_ref() else {
+            return;
+        };
+        let eta = triaxiality(den[i].p, s.seq, mat[i].shear);
+        let ratio = s.eps_rate / ref_rate(spec);
+        let (dd, eps_f) = damage_increment(
+            law,
+            s.eps_p,
+            s.dep,
+            eta,
+            ratio,
+            spec.homologous_temperature(),
+        );
+        let (lo, hi) = law.triaxiality_range;
+        acc.outside += u64::from(eta < lo || eta > hi);
+        acc.eta = Some(
+            acc.eta
+                .map_or((eta, eta), |(a, b)| (a.min(eta), b.max(eta))),
+        );
+        let b = part[i].body as usize;
+        if acc.by_body.len() <= b {
+            acc.by_body.resize(b + 1, [0.0; 3]);
+        }
+        let sums = &mut acc.by_body[b];
+        sums[0] += s.dep;
+        sums[1] += eta * s.dep;
+        if eta > 0.0 {
+            sums[2] += s.dep;
+        }
+        if acc.hist.len() <= b {
+            acc.hist.resize(b + 1, [0.0; TRIAXIALITY_BINS]);
+        }
+        acc.hist[b][eta_bin(eta)] += s.dep;
+        let before = d.d;
+        if !coupled {
+            // Where the written law gives ε_f ≤ ε_d (ΔD = +∞) the criterion is met at
+            // once: D reads D_c, not +∞ (which summary.json could not even write).
+            d.d = if dd.is_finite() {
+                d.d + dd
             } else {
-                d.d += dd;
-                if d.d >= law.critical_damage {
-                    d.d = law.critical_damage;
-                    d.valid = false;
-                    acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
-                }
+                d.d.max(law.critical_damage)
+            };
+            if before < law.critical_damage && d.d >= law.critical_damage {
+                acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
+            }
+        } else {
+            d.d += dd;
+            if d.d >= law.critical_damage {
+                d.d = law.critical_damage;
+                d.valid = false;
+                acc.failed.push((i, eta, eps_f, InvalidationCause::Damage));
+            }
+        }
+    };
+    let passes: Vec<Pass> = dmg
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(c, rows)| {
+            let mut acc = Pass::default();
+            for (k, d) in rows.iter_mut().enumerate() {
+                one(&mut acc, c * CHUNK + k, d);
             }
             acc
         })
-        .reduce(Pass::default, Pass::merge);
+        .collect();
+    let pass = passes.into_iter().fold(Pass::default(), Pass::merge);
 
     log.outside_range += pass.outside;
     if log.plastic_by_body.len() < pass.by_body.len() {

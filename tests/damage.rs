@@ -829,3 +829,52 @@ fn a_failure_between_builds_is_repelled_at_once() {
     assert_eq!(world.resource::<NeighborList>().rebuilds, built);
     assert_eq!(accelerations(&mut world), expected);
 }
+
+/// The damage log's sums (plastic strain per body, per triaxiality bin, η weighted) have the
+/// same bits on 1, 2 and 3 threads: 8,000 particles with increments and triaxialities of
+/// every size, three steps of the damage system alone. (A rayon fold over the rows added
+/// where the scheduler split them, which differed between thread counts.)
+#[test]
+fn the_damage_log_has_the_same_bits_on_any_thread_count() {
+    let spec = lookup("pure_mg_calibrated").unwrap();
+    let logs: Vec<DamageLog> = [1, 2, 3]
+        .iter()
+        .map(|&threads| {
+            let mut world = damage_world(vec![("mg".to_string(), spec.clone())], false);
+            for i in 0..8000u32 {
+                let s = (i as f64 * 0.731).sin();
+                let mut b = bundle(i, 0, &spec, DVec2::new(i as f64, 0.0), DVec2::ZERO);
+                b.density.p = -1.2 * s * 150e6;
+                b.stress.seq = 150e6;
+                b.stress.eps_rate = 1.0 + 1e3 * s * s;
+                world.spawn(b);
+            }
+            let mut sched = Schedule::default();
+            sched.add_systems(damage);
+            let mut q = world.query::<(&Particle, &mut Stress)>();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            for step in 0..3 {
+                for (p, mut st) in q.iter_mut(&mut world) {
+                    st.dep = 1e-5 * (1.0 + (p.id as f64 * 1.37 + step as f64).cos()).powi(3);
+                    st.eps_p += st.dep;
+                }
+                pool.install(|| sched.run(&mut world));
+            }
+            world.resource::<DamageLog>().clone()
+        })
+        .collect();
+    let bits = |l: &DamageLog| {
+        let mut b: Vec<u64> = l.plastic_by_body[0].iter().map(|v| v.to_bits()).collect();
+        b.extend(l.plastic_eta_hist_by_body[0].iter().map(|v| v.to_bits()));
+        let (lo, hi) = l.eta_seen.unwrap();
+        b.extend([lo.to_bits(), hi.to_bits(), l.outside_range]);
+        b
+    };
+    assert!(logs[0].plastic_by_body[0][0] > 0.0 && logs[0].outside_range > 0);
+    for (k, l) in logs.iter().enumerate().skip(1) {
+        assert_eq!(bits(l), bits(&logs[0]), "{} threads against 1", k + 1);
+    }
+}
