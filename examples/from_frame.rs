@@ -23,11 +23,13 @@
 //! threads of its own (A on the global pool, `RAYON_NUM_THREADS`): thread scaling per system,
 //! measured in one process; `--ab` values may be given too, or none.
 //!
-//! **Approximate restart**: a frame does not hold the stress and density rates, the
-//! artificial stress or the debris contact distances, so the first steps after loading are
-//! a small transient; with coupled damage it can fail a cascade of particles. For timing
-//! the late stroke, pass `--set numerics.damage_coupling=Uncoupled`. This is not a
-//! checkpoint: the run does not continue the original one bit for bit.
+//! **Approximate restart**: a frame does not hold the stress and density rates or the
+//! artificial stress, so the first steps after loading are a small transient. The debris
+//! contact distances are loaded from the frame's `debris_r0` column (frames written before
+//! the eighteenth session have none; the debris then takes r₀ = dx, whose repulsion is
+//! born loaded and kicks its neighbours: pass `--set numerics.damage_coupling=Uncoupled`
+//! with such frames). This is not a checkpoint: the run does not continue the original one
+//! bit for bit.
 
 use anyhow::{Context, Result, anyhow, bail};
 use ecap_ecs::Simulation;
@@ -73,6 +75,12 @@ fn load_frame(sim: &mut Simulation, path: &Path) -> Result<()> {
         col("tau_xy")?,
     ];
     let (seq, eps, dmg) = (col("seq")?, col("eq_strain")?, col("damage")?);
+    // Frames written before the eighteenth session have no `debris_r0`: the debris then
+    // takes r₀ = dx.
+    let r0 = column("debris_r0")
+        .ok()
+        .map(|_| col("debris_r0"))
+        .transpose()?;
     let n = sim.particle_count();
     if id.len() != n {
         bail!("frame has {} particles, the scene {n}", id.len());
@@ -105,7 +113,11 @@ fn load_frame(sim: &mut Simulation, path: &Path) -> Result<()> {
         st.eps_p = eps[k];
         dm.d = dmg[k];
         dm.valid = valid[k];
-        dm.debris_r0 = if valid[k] { 0.0 } else { dx };
+        dm.debris_r0 = match &r0 {
+            Some(r0) => r0[k],
+            None if valid[k] => 0.0,
+            None => dx,
+        };
         en.e = e[k];
     }
     sim.world.resource_mut::<SimClock>().t = time;

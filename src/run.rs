@@ -142,6 +142,8 @@ pub struct State {
     pub damage: Vec<f64>,
     /// Validity.
     pub valid: Vec<bool>,
+    /// Debris contact distance r₀ (0 while valid; [`crate::components::Damage::debris_r0`]).
+    pub debris_r0: Vec<f64>,
     /// Mass.
     pub mass: Vec<f64>,
     /// Specific internal energy.
@@ -232,6 +234,7 @@ impl Simulation {
             eps_p: pick(&s.eps_p, &order),
             damage: pick(&s.damage, &order),
             valid: pick(&s.valid, &order),
+            debris_r0: pick(&s.debris_r0, &order),
             mass: pick(&s.mass, &order),
             e: pick(&s.e, &order),
         }
@@ -262,6 +265,7 @@ impl Simulation {
             s.eps_p.push(st.eps_p);
             s.damage.push(dm.d);
             s.valid.push(dm.valid);
+            s.debris_r0.push(dm.debris_r0);
             s.mass.push(pa.mass);
             s.e.push(en.e);
         }
@@ -340,6 +344,7 @@ fn frame_table(st: &State, sim: &Simulation, t: f64, step: u64) -> Table {
     tb.push("damage", "1", f(&|i| st.damage[i]));
     tb.push("energy", "J/kg", f(&|i| st.e[i]));
     tb.push("valid", "1", ColumnData::Bool(st.valid.clone()));
+    tb.push("debris_r0", "m", f(&|i| st.debris_r0[i]));
     tb.metadata = vec![
         ("scene".into(), sim.scene.scene.name.clone()),
         ("time_s".into(), format!("{t:e}")),

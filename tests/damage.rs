@@ -878,3 +878,56 @@ fn the_damage_log_has_the_same_bits_on_any_thread_count() {
         assert_eq!(bits(l), bits(&logs[0]), "{} threads against 1", k + 1);
     }
 }
+
+/// The frames hold each particle's debris contact distance (`debris_r0`, m): 0 while valid,
+/// in (0, dx] once invalid, equal to the run's own value. mg_bare at dx = 1 mm (500
+/// particles) to t = 0.8 ms, by which its shear zone has failed (34 particles in the
+/// eighteenth session).
+#[test]
+fn frames_hold_the_debris_contact_distance() {
+    use ecap_ecs::export::{ColumnData, read_table};
+    use ecap_ecs::run::{RunOptions, run};
+    let dir = tempfile::tempdir().unwrap();
+    let ls = common::load("mg_bare.ron", &[("numerics.dx", "0.001")]);
+    let mut sim = Simulation::new(ls);
+    let opts = RunOptions {
+        out: Some(dir.path().to_path_buf()),
+        until: Some(8e-4),
+        ..Default::default()
+    };
+    let rep = run(&mut sim, &opts).unwrap();
+    assert!(rep.failure.is_none(), "{:?}", rep.failure);
+    let mut frames: Vec<_> = std::fs::read_dir(dir.path().join("frames"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    frames.sort();
+    let t = read_table(frames.last().unwrap()).unwrap();
+    let col = |n: &str| &t.column(n).unwrap_or_else(|| panic!("no column {n}")).data;
+    let (ColumnData::U32(id), ColumnData::Bool(valid), ColumnData::F64(r0)) =
+        (col("id"), col("valid"), col("debris_r0"))
+    else {
+        panic!("column types");
+    };
+    let mut q = sim.world.query::<(&Particle, &Damage)>();
+    let own: std::collections::HashMap<u32, f64> = q
+        .iter(&sim.world)
+        .map(|(p, d)| (p.id, d.debris_r0))
+        .collect();
+    let mut invalid = 0;
+    for k in 0..id.len() {
+        assert_eq!(r0[k].to_bits(), own[&id[k]].to_bits(), "particle {}", id[k]);
+        if valid[k] {
+            assert_eq!(r0[k], 0.0, "valid particle {}", id[k]);
+        } else {
+            invalid += 1;
+            assert!(
+                r0[k] > 0.0 && r0[k] <= 1e-3,
+                "particle {}: {}",
+                id[k],
+                r0[k]
+            );
+        }
+    }
+    assert!(invalid > 0, "no particle failed");
+}
