@@ -77,10 +77,10 @@ fn load_frame(sim: &mut Simulation, path: &Path) -> Result<()> {
     let (seq, eps, dmg) = (col("seq")?, col("eq_strain")?, col("damage")?);
     // Frames written before the eighteenth session have no `debris_r0`: the debris then
     // takes r₀ = dx.
-    let r0 = column("debris_r0")
-        .ok()
-        .map(|_| col("debris_r0"))
-        .transpose()?;
+    let r0 = match column("debris_r0") {
+        Ok(_) => Some(col("debris_r0")?),
+        Err(_) => None,
+    };
     let n = sim.particle_count();
     if id.len() != n {
         bail!("frame has {} particles, the scene {n}", id.len());
