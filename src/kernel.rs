@@ -321,6 +321,31 @@ pub mod x2 {
         _mm_set_pd(hi, lo)
     }
 
+    /// Two consecutive f64 at `a` and at `b` (the same field pair of two records), as the
+    /// first field of both in the lanes and the second of both: the values [`pair`] would
+    /// gather one by one, by one 16-byte load per record.
+    ///
+    /// # Safety
+    /// Each pointer must be to two initialised, consecutive f64.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub unsafe fn gather2(a: *const f64, b: *const f64) -> (F64x2, F64x2) {
+        // SAFETY: the caller's.
+        let (a, b) = unsafe { (_mm_loadu_pd(a), _mm_loadu_pd(b)) };
+        (_mm_unpacklo_pd(a, b), _mm_unpackhi_pd(a, b))
+    }
+
+    /// `*p += v` on two consecutive f64.
+    ///
+    /// # Safety
+    /// `p` must be to two initialised, consecutive f64 that nothing else accesses.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub unsafe fn add_to(p: *mut f64, v: F64x2) {
+        // SAFETY: the caller's.
+        unsafe { _mm_storeu_pd(p, _mm_add_pd(_mm_loadu_pd(p), v)) }
+    }
+
     /// Lane by lane, `a` where the mask `m` is set, else `z`.
     ///
     /// # Safety
@@ -370,6 +395,73 @@ pub mod x4 {
     #[inline]
     pub fn select(m: F64x4, a: F64x4, z: F64x4) -> F64x4 {
         _mm256_or_pd(_mm256_and_pd(m, a), _mm256_andnot_pd(m, z))
+    }
+
+    /// The 4 × 4 transpose: `r[k]` holds four consecutive fields of neighbour k (a 32-byte
+    /// group of its record, loaded at once); field c comes back with the four neighbours in
+    /// its lanes, the first in the lowest: the values [`quad`] would gather one by one.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn transpose(r: [F64x4; 4]) -> [F64x4; 4] {
+        let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+        let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+        let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+        let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+        [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ]
+    }
+
+    /// Field group `g` (four consecutive f64) of four records, transposed ([`transpose`]).
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn gather<const N: usize>(d: [&[[f64; 4]; N]; 4], g: usize) -> [F64x4; 4] {
+        // SAFETY: each pointer is to four initialised, consecutive f64 of a record.
+        let l = |k: usize| unsafe { _mm256_loadu_pd(d[k][g].as_ptr()) };
+        transpose([l(0), l(1), l(2), l(3)])
+    }
+
+    /// W and (dW/dr)/r of four stored pairs ([`crate::resources::ActivePair::wf`]), each in
+    /// the lanes, by two 16-byte loads per pair of pairs.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn unzip(p: [&[f64; 2]; 4]) -> (F64x4, F64x4) {
+        // SAFETY: each pointer is to two initialised, consecutive f64.
+        let l = |k: usize| unsafe { _mm_loadu_pd(p[k].as_ptr()) };
+        // [w₀ f₀ w₂ f₂] and [w₁ f₁ w₃ f₃]: their low and high halves interleave to the lanes.
+        let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(l(0)), l(2));
+        let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(l(1)), l(3));
+        (_mm256_unpacklo_pd(a, b), _mm256_unpackhi_pd(a, b))
+    }
+
+    /// Lane l of `a` and of `b` side by side, for l = 0..4: pair l's two values in one
+    /// two-lane vector, as one 16-byte store or add takes them.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn zip(a: F64x4, b: F64x4) -> [super::x2::F64x2; 4] {
+        let lo = _mm256_unpacklo_pd(a, b);
+        let hi = _mm256_unpackhi_pd(a, b);
+        [
+            _mm256_castpd256_pd128(lo),
+            _mm256_castpd256_pd128(hi),
+            _mm256_extractf128_pd::<1>(lo),
+            _mm256_extractf128_pd::<1>(hi),
+        ]
     }
 
     /// The four lanes as scalars, the first pair's first.

@@ -135,6 +135,7 @@ pub struct Boundaries(pub Vec<BoundaryInfo>);
 
 /// A listed pair inside the kernel support, with its kernel values.
 #[derive(Clone, Copy, Debug, Default)]
+#[repr(C)]
 pub struct ActivePair {
     /// Wᵢⱼ.
     pub w: f64,
@@ -143,6 +144,27 @@ pub struct ActivePair {
     /// The neighbour (table row).
     pub j: u32,
 }
+
+impl ActivePair {
+    /// [W, (dW/dr)/r], for the four-lane loops' 16-byte loads.
+    #[inline(always)]
+    pub fn wf(&self) -> &[f64; 2] {
+        // SAFETY: `repr(C)` with `w` and `f` first, consecutive (asserted below).
+        unsafe { &*(self as *const Self).cast::<[f64; 2]>() }
+    }
+
+    /// [W, (dW/dr)/r], for the four-lane loops' 16-byte stores.
+    #[inline(always)]
+    pub fn wf_mut(&mut self) -> &mut [f64; 2] {
+        // SAFETY: as [`Self::wf`].
+        unsafe { &mut *(self as *mut Self).cast::<[f64; 2]>() }
+    }
+}
+
+const _: () = {
+    assert!(std::mem::offset_of!(ActivePair, w) == 0);
+    assert!(std::mem::offset_of!(ActivePair, f) == 8);
+};
 
 /// Verlet neighbour lists with a skin.
 ///

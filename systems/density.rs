@@ -181,7 +181,7 @@ fn pair_sums<const DIFF: bool, const GRAD: bool>(
 /// [`crate::systems::neighbors`]).
 #[cfg(target_arch = "x86_64")]
 mod lanes {
-    use crate::kernel::x2::{hi, pair};
+    use crate::kernel::x2::{add_to, gather2, hi, pair};
     use crate::resources::{ActivePair, NeighborList};
     use crate::systems::neighbors::{PairRec, PairScratch, pair_pass_compact_rows};
     use std::arch::x86_64::*;
@@ -239,7 +239,7 @@ mod lanes {
         buf: &mut [[f64; 6]],
         lo: usize,
     ) {
-        use crate::kernel::x4::{halves, lanes, quad};
+        use crate::kernel::x4::{gather, halves, quad, transpose, zip};
         let b = _mm256_set1_pd;
         let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
         let (rhoi, mi, voli) = (b(ri.rho), ri.m, ri.vol);
@@ -253,13 +253,15 @@ mod lanes {
                 e[2].j as usize,
                 e[3].j as usize,
             ];
-            let d = [&rec[j[0]], &rec[j[1]], &rec[j[2]], &rec[j[3]]];
-            // The four neighbours' values of one field, in the lanes.
-            macro_rules! q {
-                ($($f:tt)+) => {
-                    quad(d[0].$($f)+, d[1].$($f)+, d[2].$($f)+, d[3].$($f)+)
-                };
-            }
+            // The neighbours' records, 32 bytes at a time, transposed into fields.
+            let d = [
+                rec[j[0]].groups(),
+                rec[j[1]].groups(),
+                rec[j[2]].groups(),
+                rec[j[3]].groups(),
+            ];
+            let [xj, yj, vxj, vyj] = gather(d, 0);
+            let [mj, rhoj, volj, _] = gather(d, 1);
             let r2 = quad(e[0].w, e[1].w, e[2].w, e[3].w);
             let (w, f, inv_d) = if DIFF {
                 k.w_f_and_inv_x4(r2, eps2)
@@ -267,15 +269,13 @@ mod lanes {
                 let (w, f) = k.w_and_f_x4(r2);
                 (w, f, _mm256_setzero_pd())
             };
-            let xx = _mm256_sub_pd(xi, q!(x.x));
-            let xy = _mm256_sub_pd(yi, q!(x.y));
+            let xx = _mm256_sub_pd(xi, xj);
+            let xy = _mm256_sub_pd(yi, yj);
             let gx = _mm256_mul_pd(xx, f);
             let gy = _mm256_mul_pd(xy, f);
-            let vx = _mm256_sub_pd(vxi, q!(v.x));
-            let vy = _mm256_sub_pd(vyi, q!(v.y));
+            let vx = _mm256_sub_pd(vxi, vxj);
+            let vy = _mm256_sub_pd(vyi, vyj);
             let vg = _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy));
-            let mj = q!(m);
-            let volj = q!(vol);
             let o = [
                 _mm256_mul_pd(vx, gx),
                 _mm256_mul_pd(vx, gy),
@@ -285,7 +285,7 @@ mod lanes {
             let t = if DIFF {
                 let xg = _mm256_add_pd(_mm256_mul_pd(xx, gx), _mm256_mul_pd(xy, gy));
                 _mm256_mul_pd(
-                    _mm256_mul_pd(_mm256_mul_pd(b(-2.0), _mm256_sub_pd(q!(rho), rhoi)), xg),
+                    _mm256_mul_pd(_mm256_mul_pd(b(-2.0), _mm256_sub_pd(rhoj, rhoi)), xg),
                     inv_d,
                 )
             } else {
@@ -307,21 +307,27 @@ mod lanes {
             if DIFF {
                 add(1, _mm256_mul_pd(volj, t), false);
             }
-            let (wl, fl) = (lanes(w), lanes(f));
-            for l in 0..4 {
-                e[l].w = wl[l];
-                e[l].f = fl[l];
+            for (l, v) in zip(w, f).into_iter().enumerate() {
+                // SAFETY: two f64 of the pair's record.
+                unsafe { _mm_storeu_pd(e[l].wf_mut().as_mut_ptr(), v) };
             }
-            let (vg, t) = (lanes(vg), lanes(t));
-            let o = [lanes(o[0]), lanes(o[1]), lanes(o[2]), lanes(o[3])];
+            // j's terms [mᵢ vᵢⱼ·∇W, −Vᵢ t, −Vᵢ (vᵢⱼ ⊗ ∇W)]: bⱼ − Vᵢx is bⱼ + (−Vᵢ)x to the
+            // bit, so each pair's six go in as one four-lane and one two-lane add. Without
+            // `DIFF`, t is 0 and bⱼ[1] + (−0) is bⱼ[1].
+            let nvol = b(-voli);
+            let jt = transpose([
+                _mm256_mul_pd(b(mi), vg),
+                _mm256_mul_pd(nvol, t),
+                _mm256_mul_pd(nvol, o[0]),
+                _mm256_mul_pd(nvol, o[1]),
+            ]);
+            let jg = zip(_mm256_mul_pd(nvol, o[2]), _mm256_mul_pd(nvol, o[3]));
             for l in 0..4 {
-                let bj = &mut buf[j[l] - lo];
-                bj[0] += mi * vg[l];
-                for c in 0..4 {
-                    bj[2 + c] -= voli * o[c][l];
-                }
-                if DIFF {
-                    bj[1] -= voli * t[l];
+                let p = buf[j[l] - lo].as_mut_ptr();
+                // SAFETY: the buffer row holds six f64: the first four, then the last two.
+                unsafe {
+                    _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), jt[l]));
+                    add_to(p.add(4), jg[l]);
                 }
             }
         }
@@ -410,22 +416,29 @@ mod lanes {
         let (rhoi, mi, voli) = (b(ri.rho), ri.m, ri.vol);
         for e in pairs.chunks_exact_mut(2) {
             let (j1, j2) = (e[0].j as usize, e[1].j as usize);
-            let (d1, d2) = (&rec[j1], &rec[j2]);
+            let (g1, g2) = (rec[j1].groups(), rec[j2].groups());
+            // The two neighbours' fields, 16 bytes of a record at a time.
+            // SAFETY: each pointer is to two consecutive f64 of a record.
+            let field = |g: usize, o: usize| unsafe {
+                gather2(g1[g].as_ptr().add(o), g2[g].as_ptr().add(o))
+            };
+            let (xj, yj) = field(0, 0);
+            let (vxj, vyj) = field(0, 2);
+            let (mj, rhoj) = field(1, 0);
+            let (volj, _) = field(1, 2);
             let (w, f, inv_d) = if DIFF {
                 k.w_f_and_inv_x2(pair(e[0].w, e[1].w), eps2)
             } else {
                 let (w, f) = k.w_and_f_x2(pair(e[0].w, e[1].w));
                 (w, f, _mm_setzero_pd())
             };
-            let xx = _mm_sub_pd(xi, pair(d1.x.x, d2.x.x));
-            let xy = _mm_sub_pd(yi, pair(d1.x.y, d2.x.y));
+            let xx = _mm_sub_pd(xi, xj);
+            let xy = _mm_sub_pd(yi, yj);
             let gx = _mm_mul_pd(xx, f);
             let gy = _mm_mul_pd(xy, f);
-            let vx = _mm_sub_pd(vxi, pair(d1.v.x, d2.v.x));
-            let vy = _mm_sub_pd(vyi, pair(d1.v.y, d2.v.y));
+            let vx = _mm_sub_pd(vxi, vxj);
+            let vy = _mm_sub_pd(vyi, vyj);
             let vg = _mm_add_pd(_mm_mul_pd(vx, gx), _mm_mul_pd(vy, gy));
-            let mj = pair(d1.m, d2.m);
-            let volj = pair(d1.vol, d2.vol);
             acc[0] = _mm_add_pd(acc[0], _mm_mul_pd(mj, vg));
             let o = [
                 _mm_mul_pd(vx, gx),
@@ -440,10 +453,7 @@ mod lanes {
             let t = if DIFF {
                 let xg = _mm_add_pd(_mm_mul_pd(xx, gx), _mm_mul_pd(xy, gy));
                 let t = _mm_mul_pd(
-                    _mm_mul_pd(
-                        _mm_mul_pd(b(-2.0), _mm_sub_pd(pair(d1.rho, d2.rho), rhoi)),
-                        xg,
-                    ),
+                    _mm_mul_pd(_mm_mul_pd(b(-2.0), _mm_sub_pd(rhoj, rhoi)), xg),
                     inv_d,
                 );
                 acc[1] = _mm_add_pd(acc[1], _mm_mul_pd(volj, t));
@@ -451,20 +461,29 @@ mod lanes {
             } else {
                 _mm_setzero_pd()
             };
-            e[0].w = _mm_cvtsd_f64(w);
-            e[1].w = hi(w);
-            e[0].f = _mm_cvtsd_f64(f);
-            e[1].f = hi(f);
-            let lanes = [(j1, 0usize), (j2, 1usize)];
-            for (j, l) in lanes {
-                let pick = |v: __m128d| if l == 0 { _mm_cvtsd_f64(v) } else { hi(v) };
-                let bj = &mut buf[j - lo];
-                bj[0] += mi * pick(vg);
-                for c in 0..4 {
-                    bj[2 + c] -= voli * pick(o[c]);
-                }
-                if DIFF {
-                    bj[1] -= voli * pick(t);
+            // SAFETY: two f64 of each pair's record.
+            unsafe {
+                _mm_storeu_pd(e[0].wf_mut().as_mut_ptr(), _mm_unpacklo_pd(w, f));
+                _mm_storeu_pd(e[1].wf_mut().as_mut_ptr(), _mm_unpackhi_pd(w, f));
+            }
+            // j's terms [mᵢ vᵢⱼ·∇W, −Vᵢ t, −Vᵢ (vᵢⱼ ⊗ ∇W)], as in [`row_sums4`]: three
+            // two-lane adds per pair.
+            let nvol = b(-voli);
+            let v = [
+                (_mm_mul_pd(b(mi), vg), _mm_mul_pd(nvol, t)),
+                (_mm_mul_pd(nvol, o[0]), _mm_mul_pd(nvol, o[1])),
+                (_mm_mul_pd(nvol, o[2]), _mm_mul_pd(nvol, o[3])),
+            ];
+            for (j, upper) in [(j1, false), (j2, true)] {
+                let p = buf[j - lo].as_mut_ptr();
+                for (c, &(u, z)) in v.iter().enumerate() {
+                    let uz = if upper {
+                        _mm_unpackhi_pd(u, z)
+                    } else {
+                        _mm_unpacklo_pd(u, z)
+                    };
+                    // SAFETY: the buffer row holds six f64.
+                    unsafe { add_to(p.add(2 * c), uz) };
                 }
             }
         }

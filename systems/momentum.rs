@@ -84,7 +84,7 @@ pub fn viscosity(vij: DVec2, xij: DVec2, h: f64, c: f64, rho: f64, alpha: f64, b
 /// What a particle contributes to its neighbours' momentum and energy sums.
 /// Aligned to 64 bytes, so that a record spans exactly two cache lines.
 #[derive(Clone, Copy, Debug, Default)]
-#[repr(align(64))]
+#[repr(C, align(64))]
 pub struct PairData {
     /// (σ/ρ²)·C as a row-major 2×2 matrix, C the kernel-gradient correction (identity
     /// without it), so that the stress term of (17) is (Sᵢ + Sⱼ)∇ᵢWᵢⱼ.
@@ -104,6 +104,28 @@ pub struct PairData {
     /// Velocity.
     pub v: DVec2,
 }
+
+impl PairData {
+    /// The record as four groups of four f64 (32 bytes each): `s`, `art`,
+    /// [`rho`, `c0`, `mass`, `p`] and [`x`, `v`], for the lane loops' loads.
+    #[inline(always)]
+    pub fn groups(&self) -> &[[f64; 4]; 4] {
+        // SAFETY: `repr(C)`, sixteen f64 in this order and no padding (asserted below).
+        unsafe { &*(self as *const Self).cast::<[[f64; 4]; 4]>() }
+    }
+}
+
+const _: () = {
+    use std::mem::{offset_of, size_of};
+    assert!(size_of::<PairData>() == 128);
+    assert!(offset_of!(PairData, art) == 32);
+    assert!(offset_of!(PairData, rho) == 64);
+    assert!(offset_of!(PairData, c0) == 72);
+    assert!(offset_of!(PairData, mass) == 80);
+    assert!(offset_of!(PairData, p) == 88);
+    assert!(offset_of!(PairData, x) == 96);
+    assert!(offset_of!(PairData, v) == 112);
+};
 
 /// Per-particle pair data of the current step (reused buffer).
 #[derive(Resource, Default)]
@@ -354,7 +376,7 @@ fn pair_terms<const ART: bool, const POW4: bool>(
 #[cfg(target_arch = "x86_64")]
 mod lanes {
     use super::{PairConst, PairData, pair_terms};
-    use crate::kernel::x2::{hi, pair};
+    use crate::kernel::x2::{add_to, gather2, hi};
     use crate::resources::ActivePair;
     use std::arch::x86_64::*;
 
@@ -426,7 +448,7 @@ mod lanes {
         buf: &mut [[f64; 3]],
         lo: usize,
     ) {
-        use crate::kernel::x4::{halves, lanes, quad};
+        use crate::kernel::x4::{gather, halves, lanes, unzip, zip};
         let b = _mm256_set1_pd;
         let (s0, s1, s2, s3) = (b(di.s[0]), b(di.s[1]), b(di.s[2]), b(di.s[3]));
         let (r0, r1, r2, r3) = (b(di.art[0]), b(di.art[1]), b(di.art[2]), b(di.art[3]));
@@ -437,6 +459,7 @@ mod lanes {
         let eps = b(0.01 * c.h * c.h);
         let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
         let mi = di.mass;
+        let nmi = b(-mi);
         let mut acc = [_mm_setzero_pd(); 3];
         let n4 = row.len() / 4 * 4;
         for e in row[..n4].chunks_exact(4) {
@@ -446,26 +469,33 @@ mod lanes {
                 e[2].j as usize,
                 e[3].j as usize,
             ];
-            let d = [&pd[j[0]], &pd[j[1]], &pd[j[2]], &pd[j[3]]];
-            // The four neighbours' values of one field, in the lanes.
-            macro_rules! q {
-                ($($f:tt)+) => {
-                    quad(d[0].$($f)+, d[1].$($f)+, d[2].$($f)+, d[3].$($f)+)
-                };
-            }
-            let w = quad(e[0].w, e[1].w, e[2].w, e[3].w);
-            let f = quad(e[0].f, e[1].f, e[2].f, e[3].f);
-            let xx = _mm256_sub_pd(xi, q!(x.x));
-            let xy = _mm256_sub_pd(yi, q!(x.y));
+            // The neighbours' records, 32 bytes at a time, transposed into fields.
+            let d = [
+                pd[j[0]].groups(),
+                pd[j[1]].groups(),
+                pd[j[2]].groups(),
+                pd[j[3]].groups(),
+            ];
+            let [xj, yj, vxj, vyj] = gather(d, 3);
+            let [rhoj, c0j, mj, pj] = gather(d, 2);
+            let sj = gather(d, 0);
+            let aj = if ART {
+                gather(d, 1)
+            } else {
+                [_mm256_setzero_pd(); 4]
+            };
+            let (w, f) = unzip([e[0].wf(), e[1].wf(), e[2].wf(), e[3].wf()]);
+            let xx = _mm256_sub_pd(xi, xj);
+            let xy = _mm256_sub_pd(yi, yj);
             let gx = _mm256_mul_pd(xx, f);
             let gy = _mm256_mul_pd(xy, f);
             let x = _mm256_mul_pd(w, iw);
             let x2 = _mm256_mul_pd(x, x);
             let f4 = _mm256_mul_pd(x2, x2);
             let t = |si: __m256d, k: usize, ri: __m256d| {
-                let s = _mm256_add_pd(si, q!(s[k]));
+                let s = _mm256_add_pd(si, sj[k]);
                 if ART {
-                    _mm256_add_pd(s, _mm256_mul_pd(f4, _mm256_add_pd(ri, q!(art[k]))))
+                    _mm256_add_pd(s, _mm256_mul_pd(f4, _mm256_add_pd(ri, aj[k])))
                 } else {
                     s
                 }
@@ -474,16 +504,16 @@ mod lanes {
             let sxy = t(s1, 1, r1);
             let syx = t(s2, 2, r2);
             let mut syy = t(s3, 3, r3);
-            let vx = _mm256_sub_pd(vxi, q!(v.x));
-            let vy = _mm256_sub_pd(vyi, q!(v.y));
+            let vx = _mm256_sub_pd(vxi, vxj);
+            let vy = _mm256_sub_pd(vyi, vyj);
             let vdx = _mm256_add_pd(_mm256_mul_pd(vx, xx), _mm256_mul_pd(vy, xy));
             let dd = _mm256_add_pd(
                 _mm256_add_pd(_mm256_mul_pd(xx, xx), _mm256_mul_pd(xy, xy)),
                 eps,
             );
             let hv = _mm256_mul_pd(h, vdx);
-            let cm = _mm256_mul_pd(half, _mm256_add_pd(c0i, q!(c0)));
-            let rm = _mm256_mul_pd(half, _mm256_add_pd(rhoi, q!(rho)));
+            let cm = _mm256_mul_pd(half, _mm256_add_pd(c0i, c0j));
+            let rm = _mm256_mul_pd(half, _mm256_add_pd(rhoi, rhoj));
             let num = _mm256_mul_pd(
                 hv,
                 _mm256_sub_pd(
@@ -498,20 +528,22 @@ mod lanes {
             let fx = _mm256_add_pd(_mm256_mul_pd(sxx, gx), _mm256_mul_pd(sxy, gy));
             let fy = _mm256_add_pd(_mm256_mul_pd(syx, gx), _mm256_mul_pd(syy, gy));
             let en = _mm256_mul_pd(
-                _mm256_add_pd(_mm256_add_pd(pi, q!(p)), pv),
+                _mm256_add_pd(_mm256_add_pd(pi, pj), pv),
                 _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy)),
             );
-            let mj = q!(mass);
             for (k, v) in [fx, fy, en].into_iter().enumerate() {
                 let (l, u) = halves(_mm256_mul_pd(mj, v));
                 acc[k] = _mm_add_pd(_mm_add_pd(acc[k], l), u);
             }
-            let (fx, fy, en) = (lanes(fx), lanes(fy), lanes(en));
+            // j's terms, −mᵢ f and +mᵢ e: bⱼ − mᵢf is bⱼ + (−mᵢ)f to the bit, so the force
+            // goes in as one two-lane add per pair.
+            let fxy = zip(_mm256_mul_pd(nmi, fx), _mm256_mul_pd(nmi, fy));
+            let en = lanes(_mm256_mul_pd(b(mi), en));
             for l in 0..4 {
                 let bj = &mut buf[j[l] - lo];
-                bj[0] -= mi * fx[l];
-                bj[1] -= mi * fy[l];
-                bj[2] += mi * en[l];
+                // SAFETY: the buffer row holds three f64; the first two are added to.
+                unsafe { add_to(bj.as_mut_ptr(), fxy[l]) };
+                bj[2] += en[l];
             }
         }
         rest_of_row::<ART>(di, pd, &row[n4..], c, acc, ai, buf, lo);
@@ -543,37 +575,56 @@ mod lanes {
         let [mut ax, mut ay, mut ae] = *acc;
         for e in pairs.chunks_exact(2) {
             let (j1, j2) = (e[0].j as usize, e[1].j as usize);
-            let (d1, d2) = (&pd[j1], &pd[j2]);
-            let w = pair(e[0].w, e[1].w);
-            let f = pair(e[0].f, e[1].f);
-            let xx = _mm_sub_pd(xi, pair(d1.x.x, d2.x.x));
-            let xy = _mm_sub_pd(yi, pair(d1.x.y, d2.x.y));
+            let (g1, g2) = (pd[j1].groups(), pd[j2].groups());
+            // The two neighbours' fields, 16 bytes of a record at a time.
+            // SAFETY: each pointer is to two consecutive f64 of a record.
+            let field = |g: usize, o: usize| unsafe {
+                gather2(g1[g].as_ptr().add(o), g2[g].as_ptr().add(o))
+            };
+            // SAFETY: as `field`, W and f of each stored pair.
+            let (w, f) = unsafe { gather2(e[0].wf().as_ptr(), e[1].wf().as_ptr()) };
+            let (xj, yj) = field(3, 0);
+            let (vxj, vyj) = field(3, 2);
+            let (rhoj, c0j) = field(2, 0);
+            let (mj, pj) = field(2, 2);
+            let (sj0, sj1) = field(0, 0);
+            let (sj2, sj3) = field(0, 2);
+            let sj = [sj0, sj1, sj2, sj3];
+            let aj = if ART {
+                let (a0, a1) = field(1, 0);
+                let (a2, a3) = field(1, 2);
+                [a0, a1, a2, a3]
+            } else {
+                [_mm_setzero_pd(); 4]
+            };
+            let xx = _mm_sub_pd(xi, xj);
+            let xy = _mm_sub_pd(yi, yj);
             let gx = _mm_mul_pd(xx, f);
             let gy = _mm_mul_pd(xy, f);
             // (Sᵢ + Sⱼ) + fⁿ(R̃ᵢ + R̃ⱼ), fⁿ = (W/W(dx))⁴ as two squarings.
             let x = _mm_mul_pd(w, iw);
             let x2 = _mm_mul_pd(x, x);
             let f4 = _mm_mul_pd(x2, x2);
-            let t = |si: __m128d, a: f64, z: f64, ri: __m128d, ra: f64, rz: f64| {
-                let s = _mm_add_pd(si, pair(a, z));
+            let t = |si: __m128d, k: usize, ri: __m128d| {
+                let s = _mm_add_pd(si, sj[k]);
                 if ART {
-                    _mm_add_pd(s, _mm_mul_pd(f4, _mm_add_pd(ri, pair(ra, rz))))
+                    _mm_add_pd(s, _mm_mul_pd(f4, _mm_add_pd(ri, aj[k])))
                 } else {
                     s
                 }
             };
-            let mut sxx = t(s0, d1.s[0], d2.s[0], r0, d1.art[0], d2.art[0]);
-            let sxy = t(s1, d1.s[1], d2.s[1], r1, d1.art[1], d2.art[1]);
-            let syx = t(s2, d1.s[2], d2.s[2], r2, d1.art[2], d2.art[2]);
-            let mut syy = t(s3, d1.s[3], d2.s[3], r3, d1.art[3], d2.art[3]);
-            let vx = _mm_sub_pd(vxi, pair(d1.v.x, d2.v.x));
-            let vy = _mm_sub_pd(vyi, pair(d1.v.y, d2.v.y));
+            let mut sxx = t(s0, 0, r0);
+            let sxy = t(s1, 1, r1);
+            let syx = t(s2, 2, r2);
+            let mut syy = t(s3, 3, r3);
+            let vx = _mm_sub_pd(vxi, vxj);
+            let vy = _mm_sub_pd(vyi, vyj);
             // Viscosity, as `super::viscosity`.
             let vdx = _mm_add_pd(_mm_mul_pd(vx, xx), _mm_mul_pd(vy, xy));
             let d = _mm_add_pd(_mm_add_pd(_mm_mul_pd(xx, xx), _mm_mul_pd(xy, xy)), eps);
             let hv = _mm_mul_pd(h, vdx);
-            let cm = _mm_mul_pd(half, _mm_add_pd(c0i, pair(d1.c0, d2.c0)));
-            let rm = _mm_mul_pd(half, _mm_add_pd(rhoi, pair(d1.rho, d2.rho)));
+            let cm = _mm_mul_pd(half, _mm_add_pd(c0i, c0j));
+            let rm = _mm_mul_pd(half, _mm_add_pd(rhoi, rhoj));
             let num = _mm_mul_pd(
                 hv,
                 _mm_sub_pd(_mm_mul_pd(beta, hv), _mm_mul_pd(_mm_mul_pd(alpha, cm), d)),
@@ -585,21 +636,24 @@ mod lanes {
             let fx = _mm_add_pd(_mm_mul_pd(sxx, gx), _mm_mul_pd(sxy, gy));
             let fy = _mm_add_pd(_mm_mul_pd(syx, gx), _mm_mul_pd(syy, gy));
             let en = _mm_mul_pd(
-                _mm_add_pd(_mm_add_pd(pi, pair(d1.p, d2.p)), pv),
+                _mm_add_pd(_mm_add_pd(pi, pj), pv),
                 _mm_add_pd(_mm_mul_pd(vx, gx), _mm_mul_pd(vy, gy)),
             );
-            let mj = pair(d1.mass, d2.mass);
             ax = _mm_add_pd(ax, _mm_mul_pd(mj, fx));
             ay = _mm_add_pd(ay, _mm_mul_pd(mj, fy));
             ae = _mm_add_pd(ae, _mm_mul_pd(mj, en));
+            // j's terms, as in [`row4`]: bⱼ + (−mᵢ)f as one two-lane add per pair.
+            let nmi = b(-mi);
+            let (nfx, nfy) = (_mm_mul_pd(nmi, fx), _mm_mul_pd(nmi, fy));
+            let en = _mm_mul_pd(b(mi), en);
             let b1 = &mut buf[j1 - lo];
-            b1[0] -= mi * _mm_cvtsd_f64(fx);
-            b1[1] -= mi * _mm_cvtsd_f64(fy);
-            b1[2] += mi * _mm_cvtsd_f64(en);
+            // SAFETY: the buffer row holds three f64; the first two are added to.
+            unsafe { add_to(b1.as_mut_ptr(), _mm_unpacklo_pd(nfx, nfy)) };
+            b1[2] += _mm_cvtsd_f64(en);
             let b2 = &mut buf[j2 - lo];
-            b2[0] -= mi * hi(fx);
-            b2[1] -= mi * hi(fy);
-            b2[2] += mi * hi(en);
+            // SAFETY: as for `b1`.
+            unsafe { add_to(b2.as_mut_ptr(), _mm_unpackhi_pd(nfx, nfy)) };
+            b2[2] += hi(en);
         }
         *acc = [ax, ay, ae];
     }

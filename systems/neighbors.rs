@@ -27,9 +27,9 @@
 //! [`pair_pass_active_rows`]): each of the two f64 lanes of an SSE2 register computes one
 //! pair with the scalar code's expressions (both spline pieces, one selected; the kernel
 //! values equal the scalar ones to the bit, `kernel::tests`), the neighbours' fields are
-//! loaded lane by lane straight from their records (no staging arrays), i's sums are kept per
-//! lane and added at the row's end, and j's are added pair by pair as before; an odd last
-//! pair goes through the scalar code. So the only change is the order in which a row's own
+//! loaded straight from their records (no staging arrays), i's sums are kept per lane and
+//! added at the row's end, and j's are added pair by pair as before; an odd last pair goes
+//! through the scalar code. So the only change is the order in which a row's own
 //! sum is added: results agree with `simd: false` to round-off (tests/simd.rs: segal, 6,000
 //! steps, positions within 10⁻¹⁵ m), and `simd: false` is the scalar code of earlier
 //! versions to the bit (fe_can at dx = 0.5 mm to t = 0.6 ms, 17,018 steps, 70 failed
@@ -56,11 +56,28 @@
 //! and artificial stress; `kernel::tests`: the four-lane kernel against the scalar one;
 //! fe_can at dx = 0.5 mm to t = 0.6 ms, 17,018 steps and 71 failed particles: series,
 //! boundaries and frames byte-equal with the two-lane build), and a cluster job's bits do not
-//! depend on whether its node has AVX2. The neighbours' fields are still loaded lane by
-//! lane; the lanes halve the arithmetic again. Measured in one process (`from_frame
-//! fe_can.ron FRAME 2000 --set numerics.damage_coupling=Uncoupled --ab numerics.avx2=false`,
-//! 2 threads, 20 blocks of 50 steps, median block, fe_can's state at t = 1.23 ms): whole
-//! step 1.107×, density pass 1.185×, momentum pass 1.144×.
+//! depend on whether its node has AVX2. The lanes halve the arithmetic again. Measured in
+//! one process (`from_frame fe_can.ron FRAME 2000 --set numerics.damage_coupling=Uncoupled
+//! --ab numerics.avx2=false`, 2 threads, 20 blocks of 50 steps, median block, fe_can's state
+//! at t = 1.23 ms): whole step 1.107×, density pass 1.185×, momentum pass 1.144×.
+//!
+//! **Decision (speed): whole records in, whole sums out** (nineteenth session). The pair
+//! records ([`PairRec`], `momentum::PairData`) are `repr(C)` groups of four f64, so the
+//! four-lane loops load each neighbour's group in one 32-byte load and transpose four of
+//! them into fields ([`crate::kernel::x4::gather`]), and the two-lane loops take 16 bytes of
+//! a record at a time ([`crate::kernel::x2::gather2`]); before, every field of every
+//! neighbour was inserted into its lane on its own (`quad`, `pair`). On the j side each
+//! pair's terms are multiplied in the lanes and added to j's sum by one 32- or 16-byte add
+//! per group of terms instead of one scalar multiply-add per term: bⱼ − mᵢx is
+//! bⱼ + (−mᵢ)x to the bit, and a row's neighbours are distinct, so every sum receives the
+//! same terms in the same order. The runs are the same to the bit (fe_can at dx = 0.5 mm to
+//! t = 0.6 ms and segal at dx = 0.5 mm to 0.4 ms: series, boundaries and frames
+//! byte-equal). Measured in one process with the old loops behind a temporary switch
+//! (`from_frame fe_can.ron FRAME 2000 --ab`, median blocks of 50 steps, fe_can's coupled
+//! state at t = 1.22 ms): old over new, density pass 1.065–1.072× and momentum 1.056–1.064×
+//! on 2 threads, 1.054× and 1.079× on 1; whole step 1.041–1.052× on 2 threads and 1.026× on
+//! 1; from the start of the stroke (four lanes only, before the two-lane loops had it)
+//! 1.038×.
 //!
 //! SPH pairs are only formed within one body and between valid particles (physics.md §2.1);
 //! each particle also lists the boundary particles within the list radius for the penalty
@@ -530,7 +547,7 @@ fn compressed_rows(counts: &[[u32; 4]], k: usize, start: &mut Vec<u32>, idx: &mu
 /// changes as a change of build changes it). The repulsion's short lists hold every
 /// particle for that reason, and body contact skips invalid candidates.
 #[derive(Clone, Copy, Debug, Default)]
-#[repr(align(64))]
+#[repr(C, align(64))]
 pub struct PairRec {
     /// Position; NaN for an invalid particle.
     pub x: DVec2,
@@ -542,7 +559,29 @@ pub struct PairRec {
     pub rho: f64,
     /// Volume m/ρ.
     pub vol: f64,
+    /// Zero: fills the second group of four f64 ([`PairRec::groups`]).
+    pub pad: f64,
 }
+
+impl PairRec {
+    /// The record as two groups of four f64 (32 bytes each), [`x`, `v`] and [`m`, `rho`,
+    /// `vol`, `pad`], for the four-lane loop's loads.
+    #[inline(always)]
+    pub fn groups(&self) -> &[[f64; 4]; 2] {
+        // SAFETY: `repr(C)`, eight f64 in this order and no padding before them (asserted
+        // below).
+        unsafe { &*(self as *const Self).cast::<[[f64; 4]; 2]>() }
+    }
+}
+
+const _: () = {
+    use std::mem::offset_of;
+    assert!(offset_of!(PairRec, v) == 16);
+    assert!(offset_of!(PairRec, m) == 32);
+    assert!(offset_of!(PairRec, rho) == 40);
+    assert!(offset_of!(PairRec, vol) == 48);
+    assert!(offset_of!(PairRec, pad) == 56);
+};
 
 /// Packs [`PairRec`] of every particle into `out` (reused across steps).
 pub fn pack(
@@ -561,6 +600,7 @@ pub fn pack(
             m,
             rho,
             vol: m / rho,
+            pad: 0.0,
         };
     });
 }
