@@ -529,6 +529,69 @@ mod tests {
         }
     }
 
+    /// The record loads of the lane loops put each field of each record in its lane:
+    /// `x4::gather` as `quad` field by field, `x4::unzip` and `x4::zip` as inverses of each
+    /// other, `x2::gather2` as `pair`, `x2::add_to` as two scalar additions.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn record_loads_put_each_field_in_its_lane() {
+        use std::arch::x86_64::*;
+        let val = |r: usize, g: usize, c: usize| (100 * r + 10 * g + c) as f64 + 0.25;
+        let recs: Vec<[[f64; 4]; 2]> = (0..4)
+            .map(|r| std::array::from_fn(|g| std::array::from_fn(|c| val(r, g, c))))
+            .collect();
+        let two = |v: __m128d| {
+            let mut o = [0.0; 2];
+            // SAFETY: `o` holds two f64; SSE2 is part of every x86-64 target.
+            unsafe { _mm_storeu_pd(o.as_mut_ptr(), v) };
+            o
+        };
+        for (g, (g0, g1)) in recs[0].iter().zip(&recs[1]).enumerate() {
+            for c in [0, 2] {
+                // SAFETY: pointers to two consecutive f64 of a record; SSE2 as above.
+                let (a, b) = unsafe { x2::gather2(g0[c..].as_ptr(), g1[c..].as_ptr()) };
+                assert_eq!(two(a), [val(0, g, c), val(1, g, c)]);
+                assert_eq!(two(b), [val(0, g, c + 1), val(1, g, c + 1)]);
+            }
+        }
+        let mut acc = [1.0, 2.0, 3.0];
+        // SAFETY: `acc` holds two f64 at its start; SSE2 as above.
+        unsafe { x2::add_to(acc.as_mut_ptr(), _mm_set_pd(0.5, 0.25)) };
+        assert_eq!(acc, [1.25, 2.5, 3.0]);
+        if !std::arch::is_x86_feature_detected!("avx") {
+            eprintln!("no AVX on this processor: the four-lane loads are not checked");
+            return;
+        }
+        let four = |v: __m256d| {
+            let mut o = [0.0; 4];
+            // SAFETY: `o` holds four f64; AVX was found above.
+            unsafe { _mm256_storeu_pd(o.as_mut_ptr(), v) };
+            o
+        };
+        let d = [&recs[0], &recs[1], &recs[2], &recs[3]];
+        for g in 0..2 {
+            // SAFETY: AVX was found above.
+            let fields = unsafe { x4::gather(d, g) };
+            for (c, f) in fields.into_iter().enumerate() {
+                assert_eq!(
+                    four(f),
+                    std::array::from_fn(|r| val(r, g, c)),
+                    "group {g} field {c}"
+                );
+            }
+        }
+        let wf: Vec<[f64; 2]> = (0..4).map(|r| [val(r, 0, 0), val(r, 0, 1)]).collect();
+        // SAFETY: AVX was found above.
+        let (w, f) = unsafe { x4::unzip([&wf[0], &wf[1], &wf[2], &wf[3]]) };
+        assert_eq!(four(w), std::array::from_fn(|r| val(r, 0, 0)));
+        assert_eq!(four(f), std::array::from_fn(|r| val(r, 0, 1)));
+        // SAFETY: AVX was found above.
+        let back = unsafe { x4::zip(w, f) };
+        for (r, v) in back.into_iter().enumerate() {
+            assert_eq!(two(v), wf[r], "pair {r}");
+        }
+    }
+
     /// The four-lane kernel gives each lane the scalar function's values to the bit (as the
     /// two-lane test; skipped where the processor has no AVX).
     #[cfg(target_arch = "x86_64")]
