@@ -242,7 +242,8 @@ mod lanes {
         use crate::kernel::x4::{gather, halves, quad, transpose, zip};
         let b = _mm256_set1_pd;
         let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
-        let (rhoi, mi, voli) = (b(ri.rho), ri.m, ri.vol);
+        // mᵢ and −Vᵢ, for j's terms.
+        let (rhoi, mi, nvol) = (b(ri.rho), b(ri.m), b(-ri.vol));
         let mut acc = [_mm_setzero_pd(); 6];
         let n4 = row.len() / 4 * 4;
         let (quads, rest) = row.split_at_mut(n4);
@@ -314,9 +315,8 @@ mod lanes {
             // j's terms [mᵢ vᵢⱼ·∇W, −Vᵢ t, −Vᵢ (vᵢⱼ ⊗ ∇W)]: bⱼ − Vᵢx is bⱼ + (−Vᵢ)x to the
             // bit, so each pair's six go in as one four-lane and one two-lane add. Without
             // `DIFF`, t is 0 and bⱼ[1] + (−0) is bⱼ[1].
-            let nvol = b(-voli);
             let jt = transpose([
-                _mm256_mul_pd(b(mi), vg),
+                _mm256_mul_pd(mi, vg),
                 _mm256_mul_pd(nvol, t),
                 _mm256_mul_pd(nvol, o[0]),
                 _mm256_mul_pd(nvol, o[1]),
@@ -413,7 +413,8 @@ mod lanes {
     ) {
         let b = _mm_set1_pd;
         let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
-        let (rhoi, mi, voli) = (b(ri.rho), ri.m, ri.vol);
+        // mᵢ and −Vᵢ, for j's terms.
+        let (rhoi, mi, nvol) = (b(ri.rho), b(ri.m), b(-ri.vol));
         for e in pairs.chunks_exact_mut(2) {
             let (j1, j2) = (e[0].j as usize, e[1].j as usize);
             let (g1, g2) = (rec[j1].groups(), rec[j2].groups());
@@ -468,9 +469,8 @@ mod lanes {
             }
             // j's terms [mᵢ vᵢⱼ·∇W, −Vᵢ t, −Vᵢ (vᵢⱼ ⊗ ∇W)], as in [`row_sums4`]: three
             // two-lane adds per pair.
-            let nvol = b(-voli);
             let v = [
-                (_mm_mul_pd(b(mi), vg), _mm_mul_pd(nvol, t)),
+                (_mm_mul_pd(mi, vg), _mm_mul_pd(nvol, t)),
                 (_mm_mul_pd(nvol, o[0]), _mm_mul_pd(nvol, o[1])),
                 (_mm_mul_pd(nvol, o[2]), _mm_mul_pd(nvol, o[3])),
             ];

@@ -458,8 +458,8 @@ mod lanes {
         let h = b(c.h);
         let eps = b(0.01 * c.h * c.h);
         let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
-        let mi = di.mass;
-        let nmi = b(-mi);
+        // mᵢ and −mᵢ, for j's terms.
+        let (mi, nmi) = (b(di.mass), b(-di.mass));
         let mut acc = [_mm_setzero_pd(); 3];
         let n4 = row.len() / 4 * 4;
         for e in row[..n4].chunks_exact(4) {
@@ -538,7 +538,7 @@ mod lanes {
             // j's terms, −mᵢ f and +mᵢ e: bⱼ − mᵢf is bⱼ + (−mᵢ)f to the bit, so the force
             // goes in as one two-lane add per pair.
             let fxy = zip(_mm256_mul_pd(nmi, fx), _mm256_mul_pd(nmi, fy));
-            let en = lanes(_mm256_mul_pd(b(mi), en));
+            let en = lanes(_mm256_mul_pd(mi, en));
             for l in 0..4 {
                 let bj = &mut buf[j[l] - lo];
                 // SAFETY: the buffer row holds three f64; the first two are added to.
@@ -571,7 +571,7 @@ mod lanes {
         let h = b(c.h);
         let eps = b(0.01 * c.h * c.h);
         let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
-        let mi = di.mass;
+        let (mi, nmi) = (b(di.mass), b(-di.mass));
         let [mut ax, mut ay, mut ae] = *acc;
         for e in pairs.chunks_exact(2) {
             let (j1, j2) = (e[0].j as usize, e[1].j as usize);
@@ -643,9 +643,8 @@ mod lanes {
             ay = _mm_add_pd(ay, _mm_mul_pd(mj, fy));
             ae = _mm_add_pd(ae, _mm_mul_pd(mj, en));
             // j's terms, as in [`row4`]: bⱼ + (−mᵢ)f as one two-lane add per pair.
-            let nmi = b(-mi);
             let (nfx, nfy) = (_mm_mul_pd(nmi, fx), _mm_mul_pd(nmi, fy));
-            let en = _mm_mul_pd(b(mi), en);
+            let en = _mm_mul_pd(mi, en);
             let b1 = &mut buf[j1 - lo];
             // SAFETY: the buffer row holds three f64; the first two are added to.
             unsafe { add_to(b1.as_mut_ptr(), _mm_unpacklo_pd(nfx, nfy)) };
