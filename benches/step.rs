@@ -121,7 +121,6 @@ fn systems(c: &mut Criterion) {
         nothing,
     );
     bench_system(&mut g, s, "repulsion", repulsion::repulsion, nothing);
-    bench_system(&mut g, s, "energy", energy::energy, nothing);
     bench_system(&mut g, s, "integrate", integrate::integrate, nothing);
     bench_system(&mut g, s, "diagnostics", diagnostics::diagnostics, nothing);
     g.finish();

@@ -27,13 +27,14 @@ pub enum SphSet {
     Constitutive,
     /// Damage (12, 13) and invalidation.
     Damage,
-    /// Momentum (17) with artificial viscosity and stress.
+    /// Momentum (17) with artificial viscosity and stress, and the energy equation (18).
     Momentum,
     /// Contact: walls, punch, other bodies.
     Contact,
     /// Lennard-Jones repulsion of invalid particles (19).
     Repulsion,
-    /// Internal energy (18).
+    /// Terms an extension adds to the energy equation (adiabatic heating, say): empty in the
+    /// core, whose de/dt is complete after `Momentum` (see [`crate::systems::momentum`]).
     Energy,
     /// Leap-frog update.
     Integrate,
@@ -222,11 +223,6 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
             reason: Some(format!("bodies {names:?} touch through contact only")),
         });
     }
-    v.push(PlannedSystem {
-        name: "energy",
-        set: SphSet::Energy,
-        reason: Some("internal energy is reported in the time series".into()),
-    });
     v.push(core("integrate", SphSet::Integrate));
     if sc.die.is_some() {
         v.push(PlannedSystem {
@@ -364,7 +360,6 @@ pub fn add_planned(s: &mut Schedule, plan: &SchedulePlan, world: &mut World, pro
                 pr,
             ),
             "repulsion" => add_one(s, repulsion::repulsion, set, pr),
-            "energy" => add_one(s, energy::energy, set, pr),
             "integrate" => add_one(s, integrate::integrate, set, pr),
             "wall_guard" => add_one(
                 s,

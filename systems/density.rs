@@ -89,14 +89,13 @@ pub fn density(
     }
     // [continuity sum, diffusion sum, −Σ Vⱼ vᵢⱼ ⊗ ∇ᵢWᵢⱼ] per particle; the density (read
     // above as ρⁿ⁻¹) is updated only now.
-    let mut out: Vec<(&mut Density, &mut StrainRate)> = den.iter_mut().zip(sr.iter_mut()).collect();
-    pair_finish(&scr, &mut out, |i, t, (d, s)| {
+    pair_finish(&scr, den, sr, |i, t, d, s| {
         let m = &mat[i];
         if !dmg[i].valid {
             d.drho = 0.0;
             d.p = m.c0 * m.c0 * (d.rho - m.rho0);
             if fuse {
-                **s = StrainRate::default();
+                *s = StrainRate::default();
             }
             return;
         }

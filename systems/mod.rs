@@ -6,7 +6,6 @@ pub mod constitutive;
 pub mod damage;
 pub mod density;
 pub mod diagnostics;
-pub mod energy;
 pub mod integrate;
 pub mod momentum;
 pub mod neighbors;

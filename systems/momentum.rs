@@ -1,11 +1,22 @@
 //! Momentum equation (17) with Monaghan artificial viscosity and Gray–Monaghan–Swift
-//! artificial stress, and the pair part of the energy equation (18).
+//! artificial stress, and the energy equation (18).
 //!
 //! dvᵢ/dt = Σⱼ mⱼ [σᵢ/ρᵢ² + σⱼ/ρⱼ² + (R̃ᵢ + R̃ⱼ) fᵢⱼⁿ − Πᵢⱼ I] · ∇ᵢWᵢⱼ,  σ = −P I + τ,
 //! Πᵢⱼ = (−α c̄ μᵢⱼ + β μᵢⱼ²)/ρ̄ᵢⱼ for vᵢⱼ·xᵢⱼ < 0, μᵢⱼ = h vᵢⱼ·xᵢⱼ/(rᵢⱼ² + 0.01h²),
 //! fᵢⱼ = W(rᵢⱼ)/W(dx), R̃ = R/ρ² from the tensile principal stresses (see constitutive);
-//! (deᵢ/dt)_pair = ½ Σⱼ mⱼ (Pᵢ/ρᵢ² + Pⱼ/ρⱼ² + Πᵢⱼ) vᵢⱼ·∇ᵢWᵢⱼ (the τ:ε̇/ρ part is added by
-//! [`crate::systems::energy`]).
+//! deᵢ/dt = ½ Σⱼ mⱼ (Pᵢ/ρᵢ² + Pⱼ/ρⱼ² + Πᵢⱼ) vᵢⱼ·∇ᵢWᵢⱼ + τᵢ:ε̇ᵢ/ρᵢ
+//! (plane strain: τ:ε̇ = τ_xx ε̇_xx + τ_yy ε̇_yy + 2τ_xy ε̇_xy), zero for an invalid particle.
+//!
+//! **Decision (speed)**: the deviatoric work τ:ε̇/ρ is added where each particle's pair sums
+//! are read back, not by a system of its own. Until the twentieth session an `energy` system
+//! after the contact systems added it in a pass over every particle; the stress, strain rate
+//! and density it read are the same there (nothing between them changes those), and
+//! `½ Σ + τ:ε̇/ρ` is the same single addition, so the results are the same bits. Measured in
+//! one process (`examples/from_frame fe_can.ron FRAME 2000 --ab ...`, 2 threads, fe_can's state
+//! at t = 1.21 ms, a temporary switch): the momentum pass 0.447 → 0.461 ms per step, the energy
+//! system's 0.023 ms gone, the whole step 0.994× and 0.995× in two runs. An extension that
+//! adds to de/dt (adiabatic heating, say) goes in [`crate::schedule::SphSet::Energy`], after
+//! this system and the contacts.
 //!
 //! The paper's (17) writes a leading minus with σ; with σ = −P I + τ the sign above is the one
 //! that makes pressure repulsive (Monaghan 2005, eq. (3.5) for P alone). c̄ is the mean bulk
@@ -46,7 +57,7 @@
 //! equation).
 
 use crate::components::{
-    Acceleration, Damage, Density, Energy, Kinematics, Material, Particle, Stress,
+    Acceleration, Damage, Density, Energy, Kinematics, Material, Particle, StrainRate, Stress,
 };
 use crate::particle_table;
 use crate::resources::{NeighborList, SimConfig};
@@ -131,8 +142,8 @@ const _: () = {
 #[derive(Resource, Default)]
 pub struct PairBuffer(pub Vec<PairData>);
 
-/// SPH acceleration of every valid particle (overwrites `Acceleration`) and, when the
-/// schedule has the energy system, the pair part of de/dt.
+/// SPH acceleration and de/dt of every valid particle (overwrites `Acceleration` and
+/// `Energy::de`).
 #[expect(clippy::type_complexity, reason = "one query over the particle table")]
 pub fn momentum(
     mut q: Query<(
@@ -142,6 +153,7 @@ pub fn momentum(
         &Density,
         &Stress,
         &Damage,
+        &StrainRate,
         &mut Acceleration,
         &mut Energy,
     )>,
@@ -150,7 +162,7 @@ pub fn momentum(
     mut buf: Local<PairBuffer>,
     mut scr: Local<PairScratch<[f64; 3]>>,
 ) {
-    let Some((kin, part, mat, den, st, dmg, mut acc, mut en)) = particle_table!(q) else {
+    let Some((kin, part, mat, den, st, dmg, sr, mut acc, mut en)) = particle_table!(q) else {
         return;
     };
     let acc = acc.bypass_change_detection();
@@ -207,16 +219,15 @@ pub fn momentum(
         (true, false, false) => sums::<true, false, false>(&nl, pd, k, &c, &mut scr),
         (false, _, false) => sums::<false, false, false>(&nl, pd, k, &c, &mut scr),
     }
-    let mut out: Vec<(&mut Acceleration, &mut Energy)> =
-        acc.iter_mut().zip(en.iter_mut()).collect();
-    pair_finish(&scr, &mut out, |i, t, (a, e)| {
+    pair_finish(&scr, acc, en, |i, t, a, e| {
         if !dmg[i].valid {
             a.a = DVec2::ZERO;
             e.de = 0.0;
             return;
         }
         a.a = DVec2::new(t[0], t[1]);
-        e.de = 0.5 * t[2];
+        let (tau, d) = (&st[i].tau, &sr[i].d);
+        e.de = 0.5 * t[2] + (tau[0] * d[0] + tau[1] * d[1] + 2.0 * tau[3] * d[2]) / den[i].rho;
     });
 }
 

@@ -845,29 +845,33 @@ pub fn pair_pass_active_rows<T, I, P, F>(
     });
 }
 
-/// Hands every particle's total of the last [`pair_pass`] to `finish(i, total, out_i)`,
-/// in parallel over `out` (one element per particle).
-pub fn pair_finish<T, O, F>(scr: &PairScratch<T>, out: &mut [O], finish: F)
+/// Hands every particle's total of the last [`pair_pass`] to `finish(i, total, a_i, b_i)`,
+/// in parallel over two columns `a` and `b` (one element per particle each; taken as two
+/// slices, so no per-step vector of element pairs is built).
+pub fn pair_finish<T, A, B, F>(scr: &PairScratch<T>, a: &mut [A], b: &mut [B], finish: F)
 where
     T: Accum,
-    O: Send,
-    F: Fn(usize, T, &mut O) + Sync,
+    A: Send,
+    B: Send,
+    F: Fn(usize, T, &mut A, &mut B) + Sync,
 {
     let mut chunks = Vec::with_capacity(scr.blocks.len());
-    let mut rest = out;
+    let (mut ra, mut rb) = (a, b);
     for &(lo, hi, _) in &scr.blocks {
-        let (c, r) = rest.split_at_mut(hi - lo);
-        chunks.push((lo, c));
-        rest = r;
+        let (ca, na) = ra.split_at_mut(hi - lo);
+        let (cb, nb) = rb.split_at_mut(hi - lo);
+        chunks.push((lo, ca, cb));
+        ra = na;
+        rb = nb;
     }
     let (blocks, bufs) = (&scr.blocks, &scr.bufs);
     chunks
         .into_par_iter()
         .enumerate()
-        .for_each(|(c, (lo, chunk))| {
+        .for_each(|(c, (lo, ca, cb))| {
             // Earlier blocks whose span reaches into this one.
             let spill: Vec<usize> = (0..c).filter(|&b| blocks[b].2 > lo).collect();
-            for (k, o) in chunk.iter_mut().enumerate() {
+            for (k, (oa, ob)) in ca.iter_mut().zip(cb.iter_mut()).enumerate() {
                 let i = lo + k;
                 let mut t = bufs[c][k];
                 for &b in &spill {
@@ -876,7 +880,7 @@ where
                         t.add(&bufs[b][i - blo]);
                     }
                 }
-                finish(i, t, o);
+                finish(i, t, oa, ob);
             }
         });
 }

@@ -89,11 +89,10 @@ pub fn strain_rate(
     // The momentum equation of this step uses the same corrected kernel gradient.
     let mut lcorr = std::mem::take(&mut nl.lcorr);
     lcorr.resize(kin.len(), [1.0, 0.0, 0.0, 1.0]);
-    let mut out: Vec<(&mut StrainRate, &mut [f64; 4])> = sr.iter_mut().zip(&mut lcorr).collect();
-    pair_finish(&scr, &mut out, |i, t, (out, c)| {
-        **c = corrected_gradient_matrix(&t);
+    pair_finish(&scr, sr, &mut lcorr, |i, t, out, c| {
+        *c = corrected_gradient_matrix(&t);
         if !dmg[i].valid {
-            **out = StrainRate::default();
+            *out = StrainRate::default();
             return;
         }
         let l = velocity_gradient(&t, correct);

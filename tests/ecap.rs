@@ -73,7 +73,6 @@ fn schedules_are_as_planned_and_unambiguous() {
             "strain_rate",
             "constitutive",
             "momentum",
-            "energy",
             "integrate",
             "diagnostics"
         ]
@@ -88,7 +87,6 @@ fn schedules_are_as_planned_and_unambiguous() {
             "constitutive",
             "momentum",
             "wall_contact",
-            "energy",
             "integrate",
             "wall_guard",
             "diagnostics"
@@ -107,7 +105,6 @@ fn schedules_are_as_planned_and_unambiguous() {
             "wall_contact",
             "body_contact",
             "repulsion",
-            "energy",
             "integrate",
             "wall_guard",
             "diagnostics"
