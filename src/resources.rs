@@ -295,6 +295,9 @@ pub struct BoundarySnapshot {
     pub boundary: Vec<u16>,
     /// Sharp-corner flags.
     pub corner: Vec<bool>,
+    /// The entity of each slot, in query order: a slot's position and velocity are copied
+    /// again only when its component changed, so the order is checked each step.
+    pub entity: Vec<bevy_ecs::entity::Entity>,
 }
 
 /// A numerical blow-up: where and what.

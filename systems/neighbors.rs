@@ -202,29 +202,46 @@ fn bounds(a: &[DVec2], b: &[DVec2]) -> (DVec2, DVec2) {
 /// Rebuilds the lists when needed.
 pub fn neighbors(
     mut q: Query<(&Kinematics, &Particle, &Damage)>,
-    bq: Query<&BoundaryParticle>,
+    bq: Query<(Entity, Ref<BoundaryParticle>)>,
     cfg: Res<SimConfig>,
     mut nl: ResMut<NeighborList>,
     mut snap: ResMut<BoundarySnapshot>,
 ) {
-    // Boundary particles as flat arrays: positions and velocities every step, the fixed
-    // attributes when the set changes.
+    // Boundary particles as flat arrays: the fixed attributes when the set changes, the
+    // positions and velocities of the slots whose component changed since this system last
+    // ran (only a moving boundary's; `move_boundaries` leaves a resting wall's untouched).
+    // **Decision (speed)**: before, all 2,246 of fe_can's were copied every step on one
+    // thread. The slots hold the same values either way, so the results are the same bits
+    // (fe_can at dx = 0.5 mm to 0.6 ms and segal at dx = 0.5 mm to 0.4 ms byte-equal). This
+    // system's time from fe_can's state at t = 1.22 ms (`from_frame`, 2 threads, four pairs of
+    // processes in turn): 0.073, 0.073, 0.073, 0.058 → 0.066, 0.066, 0.062, 0.062 ms per step.
     let nb = bq.iter().len();
-    if snap.n.len() != nb {
+    let same_set = snap.entity.len() == nb
+        && snap.x.len() == nb
+        && bq.iter().zip(&snap.entity).all(|((e, _), s)| e == *s);
+    if !same_set {
         snap.n.clear();
         snap.boundary.clear();
         snap.corner.clear();
-        for b in bq.iter() {
+        snap.entity.clear();
+        snap.x.clear();
+        snap.v.clear();
+        for (e, b) in bq.iter() {
             snap.n.push(b.normal);
             snap.boundary.push(b.boundary);
             snap.corner.push(b.corner);
+            snap.entity.push(e);
+            snap.x.push(b.x);
+            snap.v.push(b.v);
         }
-    }
-    snap.x.clear();
-    snap.v.clear();
-    for b in bq.iter() {
-        snap.x.push(b.x);
-        snap.v.push(b.v);
+    } else {
+        let snap = &mut *snap;
+        for (k, (_, b)) in bq.iter().enumerate() {
+            if b.is_changed() {
+                snap.x[k] = b.x;
+                snap.v[k] = b.v;
+            }
+        }
     }
     let Some((kin, part, dmg)) = particle_table!(q) else {
         return;
