@@ -216,9 +216,21 @@ pub fn neighbors(
     // system's time from fe_can's state at t = 1.22 ms (`from_frame`, 2 threads, four pairs of
     // processes in turn): 0.073, 0.073, 0.073, 0.058 → 0.066, 0.066, 0.062, 0.062 ms per step.
     let nb = bq.iter().len();
-    let same_set = snap.entity.len() == nb
-        && snap.x.len() == nb
-        && bq.iter().zip(&snap.entity).all(|((e, _), s)| e == *s);
+    // One pass: each slot's entity checked against the query's order, and copied if changed.
+    let mut same_set = snap.entity.len() == nb;
+    if same_set {
+        let snap = &mut *snap;
+        for (k, (e, b)) in bq.iter().enumerate() {
+            if e != snap.entity[k] {
+                same_set = false;
+                break;
+            }
+            if b.is_changed() {
+                snap.x[k] = b.x;
+                snap.v[k] = b.v;
+            }
+        }
+    }
     if !same_set {
         snap.n.clear();
         snap.boundary.clear();
@@ -233,14 +245,6 @@ pub fn neighbors(
             snap.entity.push(e);
             snap.x.push(b.x);
             snap.v.push(b.v);
-        }
-    } else {
-        let snap = &mut *snap;
-        for (k, (_, b)) in bq.iter().enumerate() {
-            if b.is_changed() {
-                snap.x[k] = b.x;
-                snap.v[k] = b.v;
-            }
         }
     }
     let Some((kin, part, dmg)) = particle_table!(q) else {
