@@ -216,8 +216,24 @@ impl Simulation {
         if s.id.is_sorted() {
             return s;
         }
-        let mut order: Vec<usize> = (0..s.id.len()).collect();
-        order.sort_unstable_by_key(|&k| s.id[k]);
+        // Ids are the spawn order, so usually a permutation of 0..n: its inverse is the order
+        // (the sort's, in one pass); any other set of ids is sorted.
+        let n = s.id.len();
+        let mut order = vec![usize::MAX; n];
+        let permutation = s.id.iter().enumerate().all(|(k, &id)| {
+            let slot = order.get_mut(id as usize);
+            match slot {
+                Some(o) if *o == usize::MAX => {
+                    *o = k;
+                    true
+                }
+                _ => false,
+            }
+        });
+        if !permutation {
+            order = (0..n).collect();
+            order.sort_unstable_by_key(|&k| s.id[k]);
+        }
         fn pick<T: Clone>(v: &[T], order: &[usize]) -> Vec<T> {
             order.iter().map(|&k| v[k].clone()).collect()
         }
@@ -622,17 +638,25 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
                     peak_punch = peak_punch.max(-b.force.dot(dir)).max(b.force.dot(dir));
                 }
                 if let Some(die) = sim.world.get_resource::<setup::Die>() {
-                    for i in 0..st.id.len() {
-                        // Behind a wall, not beyond the open end of the entry or exit
-                        // channel (where material that left the die is not "behind" it).
-                        if die
-                            .0
-                            .surface(st.x[i])
-                            .is_some_and(|s| s.distance < 0.0 && !s.open_end)
-                        {
-                            crossed.insert(st.id[i]);
-                        }
-                    }
+                    // Behind a wall, not beyond the open end of the entry or exit channel
+                    // (where material that left the die is not "behind" it). In parallel:
+                    // the nearest wall point of every particle was most of a sample's cost
+                    // (about 0.66 of 1.2 ms in fe_can, `perf`), and the set does not depend
+                    // on the order. With [`Simulation::state`]'s one-pass order: fe_can's
+                    // first 3,000 steps sampled at every step, 8.57, 9.00, 9.67 s →
+                    // 7.76, 7.16, 8.45 s (2 threads, in turn), the same files.
+                    use rayon::prelude::*;
+                    let behind: Vec<u32> = (0..st.id.len())
+                        .into_par_iter()
+                        .with_min_len(512)
+                        .filter(|&i| {
+                            die.0
+                                .surface(st.x[i])
+                                .is_some_and(|s| s.distance < 0.0 && !s.open_end)
+                        })
+                        .map(|i| st.id[i])
+                        .collect();
+                    crossed.extend(behind);
                 }
                 sampler.sample(&row, &st);
                 if let Some(s) = series.as_mut() {
