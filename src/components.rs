@@ -14,6 +14,7 @@ use glam::DVec2;
 
 /// Identity of a particle: the body it belongs to, its mass and whether it is held fixed.
 #[derive(Component, Clone, Copy, Debug)]
+#[component(summary_tick)]
 pub struct Particle {
     /// Index of the body in [`crate::resources::Bodies`].
     pub body: u16,
@@ -27,6 +28,7 @@ pub struct Particle {
 
 /// Per-particle copy of the material constants used in inner loops.
 #[derive(Component, Clone, Copy, Debug)]
+#[component(summary_tick)]
 pub struct Material {
     /// Index into [`crate::resources::MaterialTable`].
     pub id: u16,
@@ -42,6 +44,7 @@ pub struct Material {
 
 /// Position and velocity.
 #[derive(Component, Clone, Copy, Debug, Default)]
+#[component(summary_tick)]
 pub struct Kinematics {
     /// Position, m.
     pub x: DVec2,
@@ -58,6 +61,7 @@ pub struct Acceleration {
 
 /// Density, its rate and the pressure from the equation of state.
 #[derive(Component, Clone, Copy, Debug, Default)]
+#[component(summary_tick)]
 pub struct Density {
     /// Density ρ, kg/m³.
     pub rho: f64,
@@ -78,6 +82,7 @@ pub struct StrainRate {
 
 /// Deviatoric stress (with τ_zz tracked for plane strain), its rate and plastic state.
 #[derive(Component, Clone, Copy, Debug)]
+#[component(summary_tick)]
 pub struct Stress {
     /// Deviatoric stress τ_xx, τ_yy, τ_zz, τ_xy, Pa.
     pub tau: [f64; 4],

@@ -299,6 +299,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
     world.insert_resource(NeighborList::default());
     world.insert_resource(BoundarySnapshot::default());
     world.insert_resource(SimError::default());
+    world.init_resource::<crate::systems::momentum::MomentumRecords>();
     world.init_resource::<crate::systems::damage::DamageLog>();
     world.insert_resource(tracked);
     if let Some(g) = die {

@@ -17,10 +17,11 @@
 //! References: Johnson & Cook (1983); Wilkins (1964) radial return; Gray, Monaghan & Swift,
 //! CMAME 190 (2001) 6641 (artificial stress); the paper's eqs. (6), (9), (14)–(16).
 
-use crate::components::{Damage, Density, Material, StrainRate, Stress};
+use crate::components::{Damage, Density, Kinematics, Material, Particle, StrainRate, Stress};
 use crate::materials::Plasticity;
 use crate::particle_table;
-use crate::resources::{MaterialTable, SimClock, SimConfig};
+use crate::resources::{MaterialTable, NeighborList, SimClock, SimConfig};
+use crate::systems::momentum::{MomentumRecords, PairData};
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 
@@ -109,17 +110,31 @@ pub fn artificial_stress(sxx: f64, syy: f64, sxy: f64, rho: f64, eps: f64) -> [f
     [m + d * c2, m - d * c2, d * s2t]
 }
 
-/// Return mapping, σ_eq, the Jaumann rate and the artificial stress of every particle.
+/// Return mapping, σ_eq, the Jaumann rate and the artificial stress of every particle; with
+/// each row's new stress, its record for the momentum pass
+/// ([`crate::systems::momentum::MomentumRecords`]; the decision is in
+/// [`crate::systems::momentum`]).
 pub fn constitutive(
-    mut q: Query<(&StrainRate, &Density, &Material, &Damage, &mut Stress)>,
+    mut q: Query<(
+        &StrainRate,
+        &Density,
+        &Material,
+        &Damage,
+        &Kinematics,
+        &Particle,
+        &mut Stress,
+    )>,
     mats: Res<MaterialTable>,
     cfg: Res<SimConfig>,
     clock: Res<SimClock>,
+    nl: Res<NeighborList>,
+    mut records: Option<ResMut<MomentumRecords>>,
 ) {
-    let Some((sr, den, mat, dmg, mut st)) = particle_table!(q) else {
+    let Some((sr, den, mat, dmg, kin, part, mut st)) = particle_table!(q) else {
         return;
     };
     let st = st.bypass_change_detection();
+    let n = st.len();
     let inv_s = 1.0 / cfg.time_scale;
     let art_eps = cfg.art_eps;
     let coupled = cfg.damage_coupled;
@@ -141,7 +156,7 @@ pub fn constitutive(
             Plasticity::Elastic => (f64::INFINITY, 1.0),
         })
         .unzip();
-    st.par_iter_mut().enumerate().for_each(|(i, s)| {
+    let update = |i: usize, s: &mut Stress| {
         let m = &mat[i];
         let spec = &mats.entries[m.id as usize].1;
         if !dmg[i].valid {
@@ -180,7 +195,27 @@ pub fn constitutive(
             let p = den[i].p;
             s.art = artificial_stress(-p + s.tau[0], -p + s.tau[1], s.tau[3], den[i].rho, art_eps);
         }
-    });
+    };
+    match records.as_deref_mut() {
+        Some(rec) => {
+            // Each row's momentum record while its new stress is at hand (the same
+            // expression as the momentum system's own pack; see there).
+            let lc = (cfg.gradient_correction && nl.lcorr.len() == n).then_some(&nl.lcorr);
+            rec.data.resize(n, PairData::default());
+            st.par_iter_mut()
+                .zip(rec.data.par_iter_mut())
+                .enumerate()
+                .for_each(|(i, (s, r))| {
+                    update(i, s);
+                    *r = PairData::of(&kin[i], &part[i], &mat[i], &den[i], s, lc.map(|l| &l[i]));
+                });
+            rec.step = clock.step;
+        }
+        None => st
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, s)| update(i, s)),
+    }
 }
 
 #[cfg(test)]

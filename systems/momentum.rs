@@ -33,6 +33,20 @@
 //! [`crate::systems::neighbors`]); the scalar [`pair_terms`] serves the rest (`simd: false`,
 //! other platforms, artificial-stress exponents other than 4, a lone momentum system).
 //!
+//! **Decision (speed)**: the records are written by the constitutive pass
+//! ([`crate::systems::constitutive`], into [`MomentumRecords`]) while it has each row's new
+//! stress in hand, rather than in a pass of this system that reads the stress, density,
+//! material, mass and position columns again. The damage system between the two writes
+//! only `Damage`. This system takes them if they are this step's and no column they came
+//! from was written since through `Mut` (bevy's column summary ticks): an extension in
+//! between that changes the stress, or a test, makes it pack its own
+//! (`momentum_sees_stress_written_after_the_constitutive_pass`). The same expression either
+//! way ([`PairData::of`]), so the same bits (fe_can at dx = 0.5 mm to 0.6 ms and segal at
+//! dx = 0.5 mm to 0.4 ms byte-equal). Measured in one process (`from_frame ... 2000 --ab`,
+//! the old path behind a temporary switch; fe_can from t = 1.22 ms on 2, 1 and 2 threads,
+//! then from t = 2.42 ms twice on 2): constitutive +0.023 to +0.044 ms per step, momentum
+//! −0.040 to −0.069 ms, whole step 0.977, 0.993, 1.001, 0.983, 0.993 of the old.
+//!
 //! **Kernel-gradient correction** (`numerics.gradient_correction`): the strain-rate system
 //! then measures the velocity gradient with the corrected kernel gradient ∇̃ᵢWᵢⱼ = Cᵢ∇ᵢWᵢⱼ,
 //! Cᵢ = Mᵢ⁻ᵀ (exact for linear fields at free surfaces too), and leaves Cᵢ in
@@ -60,10 +74,11 @@ use crate::components::{
     Acceleration, Damage, Density, Energy, Kinematics, Material, Particle, StrainRate, Stress,
 };
 use crate::particle_table;
-use crate::resources::{NeighborList, SimConfig};
+use crate::resources::{NeighborList, SimClock, SimConfig};
 #[cfg(target_arch = "x86_64")]
 use crate::systems::neighbors::pair_pass_active_rows;
 use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active};
+use bevy_ecs::change_detection::ContiguousRef;
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -138,20 +153,66 @@ const _: () = {
     assert!(offset_of!(PairData, v) == 112);
 };
 
+impl PairData {
+    /// Row `i`'s record: its stress, artificial stress and state as the pair loop reads
+    /// them, with the gradient correction `lc` where the strain-rate system left it.
+    #[inline(always)]
+    pub fn of(
+        kin: &Kinematics,
+        part: &Particle,
+        mat: &Material,
+        den: &Density,
+        st: &Stress,
+        lc: Option<&[f64; 4]>,
+    ) -> Self {
+        let ri2 = 1.0 / (den.rho * den.rho);
+        let t = &st.tau;
+        let p = den.p;
+        let s = [(-p + t[0]) * ri2, (-p + t[1]) * ri2, t[3] * ri2];
+        let r = st.art;
+        // The artificial stress keeps the plain gradient (see the module doc).
+        let s = match lc {
+            Some(lc) => times(&s, lc),
+            None => [s[0], s[2], s[2], s[1]],
+        };
+        let art = [r[0], r[2], r[2], r[1]];
+        PairData {
+            s,
+            art,
+            rho: den.rho,
+            c0: mat.c0,
+            mass: part.mass,
+            p: p * ri2,
+            x: kin.x,
+            v: kin.v,
+        }
+    }
+}
+
 /// Per-particle pair data of the current step (reused buffer).
 #[derive(Resource, Default)]
 pub struct PairBuffer(pub Vec<PairData>);
+
+/// The records of [`PairData`] that the constitutive pass of step `step` wrote while it had
+/// each row's new stress in hand (see [`momentum`]).
+#[derive(Resource, Default)]
+pub struct MomentumRecords {
+    /// One per row.
+    pub data: Vec<PairData>,
+    /// `SimClock::step` when written.
+    pub step: u64,
+}
 
 /// SPH acceleration and de/dt of every valid particle (overwrites `Acceleration` and
 /// `Energy::de`).
 #[expect(clippy::type_complexity, reason = "one query over the particle table")]
 pub fn momentum(
     mut q: Query<(
-        &Kinematics,
-        &Particle,
-        &Material,
-        &Density,
-        &Stress,
+        Ref<Kinematics>,
+        Ref<Particle>,
+        Ref<Material>,
+        Ref<Density>,
+        Ref<Stress>,
         &Damage,
         &StrainRate,
         &mut Acceleration,
@@ -159,43 +220,50 @@ pub fn momentum(
     )>,
     nl: Res<NeighborList>,
     cfg: Res<SimConfig>,
+    clock: Res<SimClock>,
+    records: Option<Res<MomentumRecords>>,
     mut buf: Local<PairBuffer>,
     mut scr: Local<PairScratch<[f64; 3]>>,
 ) {
     let Some((kin, part, mat, den, st, dmg, sr, mut acc, mut en)) = particle_table!(q) else {
         return;
     };
+    let (kin, kt) = ContiguousRef::split(kin);
+    let (part, pt) = ContiguousRef::split(part);
+    let (mat, mt) = ContiguousRef::split(mat);
+    let (den, dnt) = ContiguousRef::split(den);
+    let (st, stt) = ContiguousRef::split(st);
     let acc = acc.bypass_change_detection();
     let en = en.bypass_change_detection();
     let n = kin.len();
-    buf.0.resize(n, PairData::default());
-    // With the gradient correction, the strain-rate system of this step left C = M⁻ᵀ per
-    // particle.
-    let lc = (cfg.gradient_correction && nl.lcorr.len() == n).then_some(&nl.lcorr);
-    buf.0.par_iter_mut().enumerate().for_each(|(i, d)| {
-        let ri2 = 1.0 / (den[i].rho * den[i].rho);
-        let t = &st[i].tau;
-        let p = den[i].p;
-        let s = [(-p + t[0]) * ri2, (-p + t[1]) * ri2, t[3] * ri2];
-        let r = st[i].art;
-        // The artificial stress keeps the plain gradient (see the module doc).
-        let s = match lc {
-            Some(lc) => times(&s, &lc[i]),
-            None => [s[0], s[2], s[2], s[1]],
-        };
-        let art = [r[0], r[2], r[2], r[1]];
-        *d = PairData {
-            s,
-            art,
-            rho: den[i].rho,
-            c0: mat[i].c0,
-            mass: part[i].mass,
-            p: p * ri2,
-            x: kin[i].x,
-            v: kin[i].v,
-        };
-    });
-    let pd = &buf.0;
+    // The constitutive pass of this step left every row's record, unless a column it read
+    // was written since (through `Mut`: an extension between the two, or a test).
+    let written = [kt, pt, mt, dnt, stt]
+        .iter()
+        .any(|t| t.summary_tick_is_changed().unwrap_or(true));
+    let passed = records
+        .as_deref()
+        .filter(|r| !written && r.step == clock.step && r.data.len() == n);
+    let pd: &[PairData] = match passed {
+        Some(r) => &r.data,
+        None => {
+            buf.0.resize(n, PairData::default());
+            // With the gradient correction, the strain-rate system of this step left
+            // C = M⁻ᵀ per particle.
+            let lc = (cfg.gradient_correction && nl.lcorr.len() == n).then_some(&nl.lcorr);
+            buf.0.par_iter_mut().enumerate().for_each(|(i, d)| {
+                *d = PairData::of(
+                    &kin[i],
+                    &part[i],
+                    &mat[i],
+                    &den[i],
+                    &st[i],
+                    lc.map(|l| &l[i]),
+                );
+            });
+            &buf.0
+        }
+    };
     let k = cfg.kernel;
     let c = PairConst {
         r2max: k.support2(),

@@ -41,3 +41,53 @@ fn extension_system_runs_in_its_set() {
         -1.0e6 * t
     );
 }
+
+/// Halves every deviatoric stress through `Mut`, as an extension between the constitutive
+/// update and the momentum equation might (a softening model, say).
+fn soften(mut q: Query<&mut ecap_ecs::components::Stress>) {
+    for mut s in q.iter_mut() {
+        for t in s.tau.iter_mut() {
+            *t *= 0.5;
+        }
+    }
+}
+
+/// The momentum system reads the per-particle records that the constitutive pass wrote,
+/// unless a column they came from was written since: with a stress-changing extension in
+/// `SphSet::Damage` (between the two), a run must give the same bits as a run in which the
+/// momentum system always packs its records itself (the records resource removed). If it
+/// used the constitutive pass's records, it would miss the halving.
+#[test]
+fn momentum_sees_stress_written_after_the_constitutive_pass() {
+    let run = |records: bool| {
+        let ls = common::load(
+            "verification/oscillating_plate.ron",
+            &[("numerics.dx", "0.004")],
+        );
+        let mut sim = Simulation::builder(ls)
+            .add_systems(soften.in_set(SphSet::Damage))
+            .build();
+        if !records {
+            sim.world
+                .remove_resource::<ecap_ecs::systems::momentum::MomentumRecords>();
+        }
+        for _ in 0..30 {
+            sim.step().unwrap();
+        }
+        sim.state()
+    };
+    let (a, b) = (run(true), run(false));
+    assert_eq!(a.x, b.x);
+    assert_eq!(a.v, b.v);
+    assert_eq!(a.tau, b.tau);
+    // And the extension did act: without it, the plate's stresses differ.
+    let ls = common::load(
+        "verification/oscillating_plate.ron",
+        &[("numerics.dx", "0.004")],
+    );
+    let mut plain = Simulation::new(ls);
+    for _ in 0..30 {
+        plain.step().unwrap();
+    }
+    assert_ne!(plain.state().tau, a.tau);
+}
