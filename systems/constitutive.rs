@@ -127,7 +127,7 @@ pub fn constitutive(
     mats: Res<MaterialTable>,
     cfg: Res<SimConfig>,
     clock: Res<SimClock>,
-    nl: Res<NeighborList>,
+    nl: Option<Res<NeighborList>>,
     mut records: Option<ResMut<MomentumRecords>>,
 ) {
     let Some((sr, den, mat, dmg, kin, part, mut st)) = particle_table!(q) else {
@@ -200,7 +200,10 @@ pub fn constitutive(
         Some(rec) => {
             // Each row's momentum record while its new stress is at hand (the same
             // expression as the momentum system's own pack; see there).
-            let lc = (cfg.gradient_correction && nl.lcorr.len() == n).then_some(&nl.lcorr);
+            let lc = nl
+                .as_deref()
+                .filter(|nl| cfg.gradient_correction && nl.lcorr.len() == n)
+                .map(|nl| &nl.lcorr);
             rec.data.resize(n, PairData::default());
             st.par_iter_mut()
                 .zip(rec.data.par_iter_mut())
