@@ -44,8 +44,8 @@
 //! way ([`PairData::of`]), so the same bits (fe_can at dx = 0.5 mm to 0.6 ms and segal at
 //! dx = 0.5 mm to 0.4 ms byte-equal). Measured in one process (`from_frame ... 2000 --ab`,
 //! the old path behind a temporary switch; fe_can from t = 1.22 ms on 2, 1 and 2 threads,
-//! then from t = 2.42 ms twice on 2): constitutive +0.023 to +0.044 ms per step, momentum
-//! −0.040 to −0.069 ms, whole step 0.977, 0.993, 1.001, 0.983, 0.993 of the old.
+//! then from t = 2.42 ms twice on 2): constitutive +0.024 to +0.044 ms per step, momentum
+//! −0.040 to −0.069 ms, whole step 0.976, 0.993, 1.001, 0.984, 0.993 of the old.
 //!
 //! **Kernel-gradient correction** (`numerics.gradient_correction`): the strain-rate system
 //! then measures the velocity gradient with the corrected kernel gradient ∇̃ᵢWᵢⱼ = Cᵢ∇ᵢWᵢⱼ,
