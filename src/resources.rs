@@ -247,6 +247,12 @@ pub struct NeighborList {
 }
 
 impl NeighborList {
+    /// The kernel-gradient correction of this step for a table of `n` rows, where the scene
+    /// asks for it (`numerics.gradient_correction`) and the strain-rate system left it.
+    pub fn correction(&self, cfg: &SimConfig, n: usize) -> Option<&[[f64; 4]]> {
+        (cfg.gradient_correction && self.lcorr.len() == n).then_some(&self.lcorr[..])
+    }
+
     /// Contact candidates of particle `i` (valid particles of other bodies).
     #[inline(always)]
     pub fn cross(&self, i: usize) -> &[u32] {

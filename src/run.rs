@@ -220,16 +220,16 @@ impl Simulation {
         // (the sort's, in one pass); any other set of ids is sorted.
         let n = s.id.len();
         let mut order = vec![usize::MAX; n];
-        let permutation = s.id.iter().enumerate().all(|(k, &id)| {
-            let slot = order.get_mut(id as usize);
-            match slot {
-                Some(o) if *o == usize::MAX => {
-                    *o = k;
-                    true
-                }
-                _ => false,
-            }
-        });
+        let permutation =
+            s.id.iter()
+                .enumerate()
+                .all(|(k, &id)| match order.get_mut(id as usize) {
+                    Some(o) if *o == usize::MAX => {
+                        *o = k;
+                        true
+                    }
+                    _ => false,
+                });
         if !permutation {
             order = (0..n).collect();
             order.sort_unstable_by_key(|&k| s.id[k]);

@@ -200,10 +200,7 @@ pub fn constitutive(
         Some(rec) => {
             // Each row's momentum record while its new stress is at hand (the same
             // expression as the momentum system's own pack; see there).
-            let lc = nl
-                .as_deref()
-                .filter(|nl| cfg.gradient_correction && nl.lcorr.len() == n)
-                .map(|nl| &nl.lcorr);
+            let lc = nl.as_deref().and_then(|nl| nl.correction(&cfg, n));
             rec.data.resize(n, PairData::default());
             st.par_iter_mut()
                 .zip(rec.data.par_iter_mut())

@@ -154,8 +154,9 @@ const _: () = {
 };
 
 impl PairData {
-    /// Row `i`'s record: its stress, artificial stress and state as the pair loop reads
-    /// them, with the gradient correction `lc` where the strain-rate system left it.
+    /// A particle's record from its columns: its stress, artificial stress and state as the
+    /// pair loop reads them, with its gradient correction `lc` where the strain-rate system
+    /// left one.
     #[inline(always)]
     pub fn of(
         kin: &Kinematics,
@@ -250,7 +251,7 @@ pub fn momentum(
             buf.0.resize(n, PairData::default());
             // With the gradient correction, the strain-rate system of this step left
             // C = M⁻ᵀ per particle.
-            let lc = (cfg.gradient_correction && nl.lcorr.len() == n).then_some(&nl.lcorr);
+            let lc = nl.correction(&cfg, n);
             buf.0.par_iter_mut().enumerate().for_each(|(i, d)| {
                 *d = PairData::of(
                     &kin[i],
