@@ -1,9 +1,11 @@
 //! One schedule step of the oscillating plate (1,250 particles at H/dx = 10, and 5,000 at
 //! H/dx = 20); the world is built and warmed up in setup, only `Simulation::step` is timed.
-//! Throughput in particle-steps per second = particles / (time per step).
+//! Throughput in particle-steps per second = particles / (time per step). The steps run as the
+//! CLI runs them, on a pool worker with the other workers kept awake.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use ecap_ecs::Simulation;
+use ecap_ecs::run::on_awake_pool;
 use ecap_ecs::scene::load_str;
 use std::hint::black_box;
 
@@ -26,7 +28,9 @@ fn bench(c: &mut Criterion) {
     for (name, dx) in [("h_dx_10", "0.002"), ("h_dx_20", "0.001")] {
         let mut sim = plate(dx);
         g.throughput(Throughput::Elements(sim.particle_count() as u64));
-        g.bench_function(name, |b| b.iter(|| black_box(sim.step()).unwrap()));
+        g.bench_function(name, |b| {
+            on_awake_pool(|| b.iter(|| black_box(sim.step()).unwrap()))
+        });
     }
     g.finish();
 }

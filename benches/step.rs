@@ -1,6 +1,8 @@
 //! Step and system benches of the paper scenes. Every world is built and warmed up (20 steps)
 //! outside the timed part; only the schedule (or the one system) runs in the timed loop.
 //! Throughput is set to the particle count, so Criterion's elements/s is particle-steps/s.
+//! The timed loops run as the CLI runs a step, on a pool worker with the other workers kept
+//! awake (`steps`, [`ecap_ecs::run::on_awake_pool`]).
 //!
 //! Groups:
 //! - `scene_step/<scene>`: one full step of fe_can, al_can, mg_bare and segal (shipped
@@ -15,7 +17,7 @@
 //!   in scalar loops (`scalar_pairs`, `numerics.simd = false`) and two at a time in SSE2
 //!   lanes (`two_lanes`, `numerics.avx2 = false`) against the default (`skin`: four at a
 //!   time where the processor has AVX2); on 1 and 2 threads (a rayon pool per variant,
-//!   `install`ed around the step).
+//!   `install`ed around the timed loop).
 //! - `skip/*`: fe_can with and without the damage and repulsion systems (the plan filtered):
 //!   the time a system that the plan leaves out saves.
 //! - `scaling/<particles>`: fe_can from dx = 0.5 mm (2,000 particles) to 0.05 mm (200,000),
@@ -27,6 +29,7 @@ use bevy_ecs::system::ScheduleSystem;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use ecap_ecs::Simulation;
 use ecap_ecs::resources::NeighborList;
+use ecap_ecs::run::on_awake_pool;
 use ecap_ecs::scene::load_str;
 use ecap_ecs::schedule::{self, SchedulePlan};
 use ecap_ecs::systems::*;
@@ -42,6 +45,14 @@ fn load(name: &str, overrides: &[(&str, &str)]) -> ecap_ecs::LoadedScene {
     load_str(text, file, &ov).expect("scene loads")
 }
 
+/// Times `sim.step()` as the CLI runs it: on a worker of the rayon pool with the other
+/// workers kept awake ([`ecap_ecs::run::on_awake_pool`]). Called from outside the pool, each
+/// of the step's parallel loops would wake a sleeping worker first, a fixed cost per step
+/// that the CLI does not pay.
+fn steps(b: &mut criterion::Bencher, sim: &mut Simulation) {
+    on_awake_pool(|| b.iter(|| black_box(sim.step()).unwrap()));
+}
+
 fn warm(mut sim: Simulation) -> Simulation {
     for _ in 0..20 {
         sim.step().expect("warm-up step");
@@ -55,7 +66,7 @@ fn scene_steps(c: &mut Criterion) {
     for name in ["fe_can", "al_can", "mg_bare", "segal"] {
         let mut sim = warm(Simulation::new(load(name, &[])));
         g.throughput(Throughput::Elements(sim.particle_count() as u64));
-        g.bench_function(name, |b| b.iter(|| black_box(sim.step()).unwrap()));
+        g.bench_function(name, |b| steps(b, &mut sim));
     }
     g.finish();
 }
@@ -73,9 +84,11 @@ fn bench_system<M>(
     s.add_systems(sys);
     s.run(&mut sim.world);
     g.bench_function(name, |b| {
-        b.iter(|| {
-            before(&mut sim.world);
-            s.run(&mut sim.world)
+        on_awake_pool(|| {
+            b.iter(|| {
+                before(&mut sim.world);
+                s.run(&mut sim.world)
+            })
         })
     });
 }
@@ -141,41 +154,39 @@ fn schedules(c: &mut Criterion) {
     g.sample_size(20).measurement_time(Duration::from_secs(4));
     let mut sim = warm(Simulation::new(load("fe_can", &[])));
     g.throughput(Throughput::Elements(sim.particle_count() as u64));
-    g.bench_function("skin", |b| b.iter(|| black_box(sim.step()).unwrap()));
+    g.bench_function("skin", |b| steps(b, &mut sim));
     g.bench_function("rebuild_every_step", |b| {
-        b.iter(|| {
-            dirty(&mut sim.world);
-            black_box(sim.step()).unwrap()
+        on_awake_pool(|| {
+            b.iter(|| {
+                dirty(&mut sim.world);
+                black_box(sim.step()).unwrap()
+            })
         })
     });
     // Storage order (systems/reorder.rs): the step on the table sorted into cell order once,
     // against `skin` (the set-up's lattice order).
     let mut sorted = warm(Simulation::new(load("fe_can", &[])));
     reorder::reorder_now(&mut sorted.world).expect("core components only");
-    g.bench_function("cell_ordered", |b| {
-        b.iter(|| black_box(sorted.step()).unwrap())
-    });
+    g.bench_function("cell_ordered", |b| steps(b, &mut sorted));
     // The pair sums without the SSE2 lanes (systems/neighbors.rs), against `skin`.
     let mut scalar = warm(Simulation::new(load(
         "fe_can",
         &[("numerics.simd", "false")],
     )));
-    g.bench_function("scalar_pairs", |b| {
-        b.iter(|| black_box(scalar.step()).unwrap())
-    });
+    g.bench_function("scalar_pairs", |b| steps(b, &mut scalar));
     // Two pairs at a time (SSE2) where the default takes four (AVX2).
     let mut two = warm(Simulation::new(load(
         "fe_can",
         &[("numerics.avx2", "false")],
     )));
-    g.bench_function("two_lanes", |b| b.iter(|| black_box(two.step()).unwrap()));
+    g.bench_function("two_lanes", |b| steps(b, &mut two));
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
         g.bench_with_input(BenchmarkId::new("threads", threads), &threads, |b, _| {
-            b.iter(|| pool.install(|| black_box(sim.step()).unwrap()))
+            pool.install(|| steps(b, &mut sim))
         });
     }
     g.finish();
@@ -203,7 +214,7 @@ fn skipped(c: &mut Criterion) {
     ] {
         let mut sim = without(drop);
         g.throughput(Throughput::Elements(sim.particle_count() as u64));
-        g.bench_function(name, |b| b.iter(|| black_box(sim.step()).unwrap()));
+        g.bench_function(name, |b| steps(b, &mut sim));
     }
     g.finish();
 }
@@ -216,7 +227,7 @@ fn scaling(c: &mut Criterion) {
         let n = sim.particle_count();
         g.throughput(Throughput::Elements(n as u64));
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| black_box(sim.step()).unwrap())
+            steps(b, &mut sim)
         });
     }
     g.finish();
