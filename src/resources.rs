@@ -58,6 +58,9 @@ pub struct SimConfig {
     /// The lanes four pairs at a time (`numerics.avx2`, with `simd`), where this processor
     /// has AVX2: the same bits as two at a time.
     pub avx2: bool,
+    /// The four-lane loops compiled for AVX-512VL (`numerics.avx512`, with `avx2`), where this
+    /// processor has AVX-512F and AVX-512VL: the same bits.
+    pub avx512: bool,
 }
 
 impl SimConfig {

@@ -826,6 +826,7 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         "threads": rayon::current_num_threads(),
         "simd": sim.world.resource::<SimConfig>().simd,
         "avx2": sim.world.resource::<SimConfig>().avx2,
+        "avx512": sim.world.resource::<SimConfig>().avx512,
         "neighbor_rebuilds": nl.rebuilds,
         "reorders": nl.reorders,
         "frames": frame_no,

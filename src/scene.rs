@@ -320,6 +320,11 @@ pub struct Numerics {
     /// lands on.
     #[serde(default = "d_true")]
     pub avx2: bool,
+    /// With `simd` and `avx2`, run the four-lane pair loops compiled for AVX-512VL (the EVEX
+    /// encoding's 32 vector registers) where the processor has AVX-512F and AVX-512VL (found
+    /// at run time; default on): the same arithmetic on the same lanes, so the same bits.
+    #[serde(default = "d_true")]
+    pub avx512: bool,
 }
 
 fn d_true() -> bool {

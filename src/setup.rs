@@ -289,6 +289,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         reorder_every: nm.reorder_every,
         simd: nm.simd && cfg!(target_arch = "x86_64"),
         avx2: nm.simd && nm.avx2 && has_avx2(),
+        avx512: nm.simd && nm.avx2 && nm.avx512 && has_avx2() && has_avx512(),
     });
     let columns = crate::systems::reorder::ParticleColumns::core(&mut world);
     world.insert_resource(columns);
@@ -333,6 +334,20 @@ pub fn initial_velocity(v: &InitialVelocity, p: DVec2, c0: f64) -> DVec2 {
             let vy = v_f * c0 * (m * (ks.cos() - ks.cosh()) - n * (ks.sin() - ks.sinh())) / q;
             DVec2::new(0.0, vy)
         }
+    }
+}
+
+/// Whether this processor has AVX-512F and AVX-512VL (for the four-lane pair loops compiled
+/// with 32 vector registers, `numerics.avx512`).
+fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 

@@ -76,11 +76,13 @@ pub fn density(
     let nl = &mut *nl;
     match (delta > 0.0, fuse) {
         #[cfg(target_arch = "x86_64")]
-        (diff, true) if cfg.simd => match (diff, cfg.avx2) {
-            (true, false) => lanes::sums::<true, false>(nl, &rec, k, &mut scr),
-            (false, false) => lanes::sums::<false, false>(nl, &rec, k, &mut scr),
-            (true, true) => lanes::sums::<true, true>(nl, &rec, k, &mut scr),
-            (false, true) => lanes::sums::<false, true>(nl, &rec, k, &mut scr),
+        (diff, true) if cfg.simd => match (diff, cfg.avx2, cfg.avx512) {
+            (true, _, true) => lanes::sums::<true, true, true>(nl, &rec, k, &mut scr),
+            (false, _, true) => lanes::sums::<false, true, true>(nl, &rec, k, &mut scr),
+            (true, true, false) => lanes::sums::<true, true, false>(nl, &rec, k, &mut scr),
+            (false, true, false) => lanes::sums::<false, true, false>(nl, &rec, k, &mut scr),
+            (true, false, false) => lanes::sums::<true, false, false>(nl, &rec, k, &mut scr),
+            (false, false, false) => lanes::sums::<false, false, false>(nl, &rec, k, &mut scr),
         },
         (true, true) => sums::<true, true>(nl, &rec, k, &mut scr),
         (true, false) => sums::<true, false>(nl, &rec, k, &mut scr),
@@ -186,8 +188,9 @@ mod lanes {
     use std::arch::x86_64::*;
 
     /// The continuity, velocity-gradient and (with `DIFF`) diffusion sums of every row;
-    /// with `AVX2`, four pairs at a time ([`row_sums4`], the same bits).
-    pub fn sums<const DIFF: bool, const AVX2: bool>(
+    /// with `AVX2`, four pairs at a time ([`row_sums4`], the same bits), with `AVX512` the
+    /// same rows compiled for AVX-512VL ([`row_sums4_evex`]).
+    pub fn sums<const DIFF: bool, const AVX2: bool, const AVX512: bool>(
         nl: &mut NeighborList,
         rec: &[PairRec],
         k: crate::kernel::CubicSpline,
@@ -202,7 +205,11 @@ mod lanes {
             k.support2(),
             |ri, j| (ri.x - rec[j].x).length_squared(),
             |ri, row, ai, buf, lo| {
-                if AVX2 {
+                if AVX512 {
+                    // SAFETY: `avx512` is set only where the processor was found to have
+                    // AVX2, AVX-512F and AVX-512VL (`SimConfig::avx512`).
+                    unsafe { row_sums4_evex::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) }
+                } else if AVX2 {
                     // SAFETY: `avx2` is set only where the processor was found to have
                     // AVX2 (`SimConfig::avx2`).
                     unsafe { row_sums4::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) }
@@ -214,124 +221,146 @@ mod lanes {
         );
     }
 
-    /// [`row_sums`] over four pairs at a time in the lanes of an AVX register, then as
-    /// [`row_sums`]: the same bits. Each lane computes its pair's terms with [`pairs2`]'s
-    /// expressions; i's four lane sums are added into [`pairs2`]'s two, the lower half then
-    /// the upper (the order in which [`pairs2`] would have added those four pairs); j's are
-    /// added pair by pair.
-    ///
-    /// # Safety
-    /// The processor must have AVX2.
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "the row's inputs, as the closure has them"
-    )]
-    fn row_sums4<const DIFF: bool>(
-        ri: &PairRec,
-        rec: &[PairRec],
-        row: &mut [ActivePair],
-        k: crate::kernel::CubicSpline,
-        eps2: f64,
-        ai: &mut [f64; 6],
-        buf: &mut [[f64; 6]],
-        lo: usize,
-    ) {
-        use crate::kernel::x4::{gather, halves, quad, transpose, zip};
-        let b = _mm256_set1_pd;
-        let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
-        // mᵢ and −Vᵢ, for j's terms.
-        let (rhoi, mi, nvol) = (b(ri.rho), b(ri.m), b(-ri.vol));
-        let mut acc = [_mm_setzero_pd(); 6];
-        let n4 = row.len() / 4 * 4;
-        let (quads, rest) = row.split_at_mut(n4);
-        for e in quads.chunks_exact_mut(4) {
-            let j = [
-                e[0].j as usize,
-                e[1].j as usize,
-                e[2].j as usize,
-                e[3].j as usize,
-            ];
-            // The neighbours' records, 32 bytes at a time, transposed into fields.
-            let d = [
-                rec[j[0]].groups(),
-                rec[j[1]].groups(),
-                rec[j[2]].groups(),
-                rec[j[3]].groups(),
-            ];
-            let [xj, yj, vxj, vyj] = gather(d, 0);
-            let [mj, rhoj, volj, _] = gather(d, 1);
-            let r2 = quad(e[0].w, e[1].w, e[2].w, e[3].w);
-            let (w, f, inv_d) = if DIFF {
-                k.w_f_and_inv_x4(r2, eps2)
-            } else {
-                let (w, f) = k.w_and_f_x4(r2);
-                (w, f, _mm256_setzero_pd())
-            };
-            let xx = _mm256_sub_pd(xi, xj);
-            let xy = _mm256_sub_pd(yi, yj);
-            let gx = _mm256_mul_pd(xx, f);
-            let gy = _mm256_mul_pd(xy, f);
-            let vx = _mm256_sub_pd(vxi, vxj);
-            let vy = _mm256_sub_pd(vyi, vyj);
-            let vg = _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy));
-            let o = [
-                _mm256_mul_pd(vx, gx),
-                _mm256_mul_pd(vx, gy),
-                _mm256_mul_pd(vy, gx),
-                _mm256_mul_pd(vy, gy),
-            ];
-            let t = if DIFF {
-                let xg = _mm256_add_pd(_mm256_mul_pd(xx, gx), _mm256_mul_pd(xy, gy));
-                _mm256_mul_pd(
-                    _mm256_mul_pd(_mm256_mul_pd(b(-2.0), _mm256_sub_pd(rhoj, rhoi)), xg),
-                    inv_d,
-                )
-            } else {
-                _mm256_setzero_pd()
-            };
-            // i's terms, added lower half then upper, as [`pairs2`] adds two pairs a time.
-            let mut add = |k: usize, v: __m256d, sub: bool| {
-                let (l, u) = halves(v);
-                acc[k] = if sub {
-                    _mm_sub_pd(_mm_sub_pd(acc[k], l), u)
-                } else {
-                    _mm_add_pd(_mm_add_pd(acc[k], l), u)
-                };
-            };
-            add(0, _mm256_mul_pd(mj, vg), false);
-            for (c, oc) in o.iter().enumerate() {
-                add(2 + c, _mm256_mul_pd(volj, *oc), true);
-            }
-            if DIFF {
-                add(1, _mm256_mul_pd(volj, t), false);
-            }
-            for (l, v) in zip(w, f).into_iter().enumerate() {
-                // SAFETY: two f64 of the pair's record.
-                unsafe { _mm_storeu_pd(e[l].wf_mut().as_mut_ptr(), v) };
-            }
-            // j's terms [mᵢ vᵢⱼ·∇W, −Vᵢ t, −Vᵢ (vᵢⱼ ⊗ ∇W)]: bⱼ − Vᵢx is bⱼ + (−Vᵢ)x to the
-            // bit, so each pair's six go in as one four-lane and one two-lane add. Without
-            // `DIFF`, t is 0 and bⱼ[1] + (−0) is bⱼ[1].
-            let jt = transpose([
-                _mm256_mul_pd(mi, vg),
-                _mm256_mul_pd(nvol, t),
-                _mm256_mul_pd(nvol, o[0]),
-                _mm256_mul_pd(nvol, o[1]),
-            ]);
-            let jg = zip(_mm256_mul_pd(nvol, o[2]), _mm256_mul_pd(nvol, o[3]));
-            for l in 0..4 {
-                let p = buf[j[l] - lo].as_mut_ptr();
-                // SAFETY: the buffer row holds six f64: the first four, then the last two.
-                unsafe {
-                    _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), jt[l]));
-                    add_to(p.add(4), jg[l]);
+    /// Defines `$name`, the body below compiled with the target features `$feat`: the
+    /// plain AVX2 build and the same rows for AVX-512VL (the EVEX encoding's 32 vector
+    /// registers, which spill less; the same instructions' arithmetic, the same bits).
+    macro_rules! four_lane_row_sums {
+        ($(#[$m:meta])* $name:ident, $feat:literal) => {
+            $(#[$m])*
+            #[target_feature(enable = $feat)]
+            #[inline]
+            #[expect(
+                clippy::too_many_arguments,
+                reason = "the row's inputs, as the closure has them"
+            )]
+            fn $name<const DIFF: bool>(
+                ri: &PairRec,
+                rec: &[PairRec],
+                row: &mut [ActivePair],
+                k: crate::kernel::CubicSpline,
+                eps2: f64,
+                ai: &mut [f64; 6],
+                buf: &mut [[f64; 6]],
+                lo: usize,
+            ) {
+                use crate::kernel::x4::{gather, halves, quad, transpose, zip};
+                let b = _mm256_set1_pd;
+                let (xi, yi, vxi, vyi) = (b(ri.x.x), b(ri.x.y), b(ri.v.x), b(ri.v.y));
+                // mᵢ and −Vᵢ, for j's terms.
+                let (rhoi, mi, nvol) = (b(ri.rho), b(ri.m), b(-ri.vol));
+                let mut acc = [_mm_setzero_pd(); 6];
+                let n4 = row.len() / 4 * 4;
+                let (quads, rest) = row.split_at_mut(n4);
+                for e in quads.chunks_exact_mut(4) {
+                    let j = [
+                        e[0].j as usize,
+                        e[1].j as usize,
+                        e[2].j as usize,
+                        e[3].j as usize,
+                    ];
+                    // The neighbours' records, 32 bytes at a time, transposed into fields.
+                    let d = [
+                        rec[j[0]].groups(),
+                        rec[j[1]].groups(),
+                        rec[j[2]].groups(),
+                        rec[j[3]].groups(),
+                    ];
+                    let [xj, yj, vxj, vyj] = gather(d, 0);
+                    let [mj, rhoj, volj, _] = gather(d, 1);
+                    let r2 = quad(e[0].w, e[1].w, e[2].w, e[3].w);
+                    let (w, f, inv_d) = if DIFF {
+                        k.w_f_and_inv_x4(r2, eps2)
+                    } else {
+                        let (w, f) = k.w_and_f_x4(r2);
+                        (w, f, _mm256_setzero_pd())
+                    };
+                    let xx = _mm256_sub_pd(xi, xj);
+                    let xy = _mm256_sub_pd(yi, yj);
+                    let gx = _mm256_mul_pd(xx, f);
+                    let gy = _mm256_mul_pd(xy, f);
+                    let vx = _mm256_sub_pd(vxi, vxj);
+                    let vy = _mm256_sub_pd(vyi, vyj);
+                    let vg = _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy));
+                    let o = [
+                        _mm256_mul_pd(vx, gx),
+                        _mm256_mul_pd(vx, gy),
+                        _mm256_mul_pd(vy, gx),
+                        _mm256_mul_pd(vy, gy),
+                    ];
+                    let t = if DIFF {
+                        let xg = _mm256_add_pd(_mm256_mul_pd(xx, gx), _mm256_mul_pd(xy, gy));
+                        _mm256_mul_pd(
+                            _mm256_mul_pd(_mm256_mul_pd(b(-2.0), _mm256_sub_pd(rhoj, rhoi)), xg),
+                            inv_d,
+                        )
+                    } else {
+                        _mm256_setzero_pd()
+                    };
+                    // i's terms, added lower half then upper, as [`pairs2`] adds two pairs a time.
+                    let mut add = |k: usize, v: __m256d, sub: bool| {
+                        let (l, u) = halves(v);
+                        acc[k] = if sub {
+                            _mm_sub_pd(_mm_sub_pd(acc[k], l), u)
+                        } else {
+                            _mm_add_pd(_mm_add_pd(acc[k], l), u)
+                        };
+                    };
+                    add(0, _mm256_mul_pd(mj, vg), false);
+                    for (c, oc) in o.iter().enumerate() {
+                        add(2 + c, _mm256_mul_pd(volj, *oc), true);
+                    }
+                    if DIFF {
+                        add(1, _mm256_mul_pd(volj, t), false);
+                    }
+                    for (l, v) in zip(w, f).into_iter().enumerate() {
+                        // SAFETY: two f64 of the pair's record.
+                        unsafe { _mm_storeu_pd(e[l].wf_mut().as_mut_ptr(), v) };
+                    }
+                    // j's terms [mᵢ vᵢⱼ·∇W, −Vᵢ t, −Vᵢ (vᵢⱼ ⊗ ∇W)]: bⱼ − Vᵢx is bⱼ + (−Vᵢ)x to the
+                    // bit, so each pair's six go in as one four-lane and one two-lane add. Without
+                    // `DIFF`, t is 0 and bⱼ[1] + (−0) is bⱼ[1].
+                    let jt = transpose([
+                        _mm256_mul_pd(mi, vg),
+                        _mm256_mul_pd(nvol, t),
+                        _mm256_mul_pd(nvol, o[0]),
+                        _mm256_mul_pd(nvol, o[1]),
+                    ]);
+                    let jg = zip(_mm256_mul_pd(nvol, o[2]), _mm256_mul_pd(nvol, o[3]));
+                    for l in 0..4 {
+                        let p = buf[j[l] - lo].as_mut_ptr();
+                        // SAFETY: the buffer row holds six f64: the first four, then the last two.
+                        unsafe {
+                            _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), jt[l]));
+                            add_to(p.add(4), jg[l]);
+                        }
+                    }
                 }
+                rest_of_row::<DIFF>(ri, rec, rest, k, eps2, acc, ai, buf, lo);
             }
-        }
-        rest_of_row::<DIFF>(ri, rec, rest, k, eps2, acc, ai, buf, lo);
+
+        };
     }
+
+    four_lane_row_sums!(
+        /// [`row_sums`] over four pairs at a time in the lanes of an AVX register, then as
+        /// [`row_sums`]: the same bits. Each lane computes its pair's terms with [`pairs2`]'s
+        /// expressions; i's four lane sums are added into [`pairs2`]'s two, the lower half then
+        /// the upper (the order in which [`pairs2`] would have added those four pairs); j's are
+        /// added pair by pair.
+        ///
+        /// # Safety
+        /// The processor must have AVX2.
+        row_sums4,
+        "avx2"
+    );
+    four_lane_row_sums!(
+        /// [`row_sums4`] compiled for AVX-512VL: the same bits.
+        ///
+        /// # Safety
+        /// The processor must have AVX2, AVX-512F and AVX-512VL.
+        row_sums4_evex,
+        "avx2,avx512f,avx512vl"
+    );
 
     /// One row's kept pairs (r² in `w` on entry, W and (dW/dr)/r on return): pairs two by
     /// two, the odd last one by the scalar expressions. The kernel values are

@@ -275,6 +275,7 @@ pub fn momentum(
         art_n: cfg.art_n,
         simd: cfg.simd,
         avx2: cfg.avx2,
+        avx512: cfg.avx512,
     };
     // powf costs tens of ns per pair; the usual n = 4 is two squarings.
     // The density pass of this step stored the kernel values; a schedule without it (or a
@@ -331,6 +332,12 @@ struct PairConst {
         expect(dead_code, reason = "x86-64 lanes only")
     )]
     avx2: bool,
+    /// The four-lane rows compiled for AVX-512VL (found on this processor at set-up).
+    #[cfg_attr(
+        not(target_arch = "x86_64"),
+        expect(dead_code, reason = "x86-64 lanes only")
+    )]
+    avx512: bool,
 }
 
 /// Per particle [a_x, a_y, Σ energy term] over its pairs: with `STORED`, the pairs inside the
@@ -345,7 +352,19 @@ fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
 ) {
     #[cfg(target_arch = "x86_64")]
     if STORED && c.simd && (!ART || POW4) {
-        if c.avx2 {
+        if c.avx512 {
+            pair_pass_active_rows(
+                nl,
+                pd.len(),
+                scr,
+                |i| &pd[i],
+                // SAFETY: `avx512` is set only where the processor was found to have AVX2,
+                // AVX-512F and AVX-512VL (`SimConfig::avx512`).
+                |&di, row, ai, buf, lo| unsafe {
+                    lanes::row4_evex::<ART>(di, pd, row, c, ai, buf, lo)
+                },
+            );
+        } else if c.avx2 {
             pair_pass_active_rows(
                 nl,
                 pd.len(),
@@ -509,125 +528,147 @@ mod lanes {
         }
     }
 
-    /// [`row`] over four pairs at a time in the lanes of an AVX register, then as [`row`]:
-    /// the same bits. Each lane computes its pair's terms with [`pairs2`]'s expressions, and
-    /// i's four lane sums are added into [`pairs2`]'s two, the lower half then the upper
-    /// (the order in which [`pairs2`] would have added those four pairs); j's are added pair
-    /// by pair.
-    ///
-    /// # Safety
-    /// The processor must have AVX2.
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub fn row4<const ART: bool>(
-        di: &PairData,
-        pd: &[PairData],
-        row: &[ActivePair],
-        c: &PairConst,
-        ai: &mut [f64; 3],
-        buf: &mut [[f64; 3]],
-        lo: usize,
-    ) {
-        use crate::kernel::x4::{gather, halves, lanes, unzip, zip};
-        let b = _mm256_set1_pd;
-        let (s0, s1, s2, s3) = (b(di.s[0]), b(di.s[1]), b(di.s[2]), b(di.s[3]));
-        let (r0, r1, r2, r3) = (b(di.art[0]), b(di.art[1]), b(di.art[2]), b(di.art[3]));
-        let (xi, yi, vxi, vyi) = (b(di.x.x), b(di.x.y), b(di.v.x), b(di.v.y));
-        let (rhoi, c0i, pi) = (b(di.rho), b(di.c0), b(di.p));
-        let half = b(0.5);
-        let h = b(c.h);
-        let eps = b(0.01 * c.h * c.h);
-        let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
-        // mᵢ and −mᵢ, for j's terms.
-        let (mi, nmi) = (b(di.mass), b(-di.mass));
-        let mut acc = [_mm_setzero_pd(); 3];
-        let n4 = row.len() / 4 * 4;
-        for e in row[..n4].chunks_exact(4) {
-            let j = [
-                e[0].j as usize,
-                e[1].j as usize,
-                e[2].j as usize,
-                e[3].j as usize,
-            ];
-            // The neighbours' records, 32 bytes at a time, transposed into fields.
-            let d = [
-                pd[j[0]].groups(),
-                pd[j[1]].groups(),
-                pd[j[2]].groups(),
-                pd[j[3]].groups(),
-            ];
-            let [xj, yj, vxj, vyj] = gather(d, 3);
-            let [rhoj, c0j, mj, pj] = gather(d, 2);
-            let sj = gather(d, 0);
-            let aj = if ART {
-                gather(d, 1)
-            } else {
-                [_mm256_setzero_pd(); 4]
-            };
-            let (w, f) = unzip([e[0].wf(), e[1].wf(), e[2].wf(), e[3].wf()]);
-            let xx = _mm256_sub_pd(xi, xj);
-            let xy = _mm256_sub_pd(yi, yj);
-            let gx = _mm256_mul_pd(xx, f);
-            let gy = _mm256_mul_pd(xy, f);
-            let x = _mm256_mul_pd(w, iw);
-            let x2 = _mm256_mul_pd(x, x);
-            let f4 = _mm256_mul_pd(x2, x2);
-            let t = |si: __m256d, k: usize, ri: __m256d| {
-                let s = _mm256_add_pd(si, sj[k]);
-                if ART {
-                    _mm256_add_pd(s, _mm256_mul_pd(f4, _mm256_add_pd(ri, aj[k])))
-                } else {
-                    s
+    /// Defines `$name`, the body below compiled with the target features `$feat`: the
+    /// plain AVX2 build and the same rows for AVX-512VL (the EVEX encoding's 32 vector
+    /// registers, which spill less; the same instructions' arithmetic, the same bits).
+    macro_rules! four_lane_row {
+        ($(#[$m:meta])* $name:ident, $feat:literal) => {
+            $(#[$m])*
+            #[target_feature(enable = $feat)]
+            #[inline]
+            pub fn $name<const ART: bool>(
+                di: &PairData,
+                pd: &[PairData],
+                row: &[ActivePair],
+                c: &PairConst,
+                ai: &mut [f64; 3],
+                buf: &mut [[f64; 3]],
+                lo: usize,
+            ) {
+                use crate::kernel::x4::{gather, halves, lanes, unzip, zip};
+                let b = _mm256_set1_pd;
+                let (s0, s1, s2, s3) = (b(di.s[0]), b(di.s[1]), b(di.s[2]), b(di.s[3]));
+                let (r0, r1, r2, r3) = (b(di.art[0]), b(di.art[1]), b(di.art[2]), b(di.art[3]));
+                let (xi, yi, vxi, vyi) = (b(di.x.x), b(di.x.y), b(di.v.x), b(di.v.y));
+                let (rhoi, c0i, pi) = (b(di.rho), b(di.c0), b(di.p));
+                let half = b(0.5);
+                let h = b(c.h);
+                let eps = b(0.01 * c.h * c.h);
+                let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
+                // mᵢ and −mᵢ, for j's terms.
+                let (mi, nmi) = (b(di.mass), b(-di.mass));
+                let mut acc = [_mm_setzero_pd(); 3];
+                let n4 = row.len() / 4 * 4;
+                for e in row[..n4].chunks_exact(4) {
+                    let j = [
+                        e[0].j as usize,
+                        e[1].j as usize,
+                        e[2].j as usize,
+                        e[3].j as usize,
+                    ];
+                    // The neighbours' records, 32 bytes at a time, transposed into fields.
+                    let d = [
+                        pd[j[0]].groups(),
+                        pd[j[1]].groups(),
+                        pd[j[2]].groups(),
+                        pd[j[3]].groups(),
+                    ];
+                    let [xj, yj, vxj, vyj] = gather(d, 3);
+                    let [rhoj, c0j, mj, pj] = gather(d, 2);
+                    let sj = gather(d, 0);
+                    let aj = if ART {
+                        gather(d, 1)
+                    } else {
+                        [_mm256_setzero_pd(); 4]
+                    };
+                    let (w, f) = unzip([e[0].wf(), e[1].wf(), e[2].wf(), e[3].wf()]);
+                    let xx = _mm256_sub_pd(xi, xj);
+                    let xy = _mm256_sub_pd(yi, yj);
+                    let gx = _mm256_mul_pd(xx, f);
+                    let gy = _mm256_mul_pd(xy, f);
+                    let x = _mm256_mul_pd(w, iw);
+                    let x2 = _mm256_mul_pd(x, x);
+                    let f4 = _mm256_mul_pd(x2, x2);
+                    let t = |si: __m256d, k: usize, ri: __m256d| {
+                        let s = _mm256_add_pd(si, sj[k]);
+                        if ART {
+                            _mm256_add_pd(s, _mm256_mul_pd(f4, _mm256_add_pd(ri, aj[k])))
+                        } else {
+                            s
+                        }
+                    };
+                    let mut sxx = t(s0, 0, r0);
+                    let sxy = t(s1, 1, r1);
+                    let syx = t(s2, 2, r2);
+                    let mut syy = t(s3, 3, r3);
+                    let vx = _mm256_sub_pd(vxi, vxj);
+                    let vy = _mm256_sub_pd(vyi, vyj);
+                    let vdx = _mm256_add_pd(_mm256_mul_pd(vx, xx), _mm256_mul_pd(vy, xy));
+                    let dd = _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(xx, xx), _mm256_mul_pd(xy, xy)),
+                        eps,
+                    );
+                    let hv = _mm256_mul_pd(h, vdx);
+                    let cm = _mm256_mul_pd(half, _mm256_add_pd(c0i, c0j));
+                    let rm = _mm256_mul_pd(half, _mm256_add_pd(rhoi, rhoj));
+                    let num = _mm256_mul_pd(
+                        hv,
+                        _mm256_sub_pd(
+                            _mm256_mul_pd(beta, hv),
+                            _mm256_mul_pd(_mm256_mul_pd(alpha, cm), dd),
+                        ),
+                    );
+                    let pv = _mm256_div_pd(num, _mm256_mul_pd(_mm256_mul_pd(dd, dd), rm));
+                    let pv = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(vdx, _mm256_setzero_pd()), pv);
+                    sxx = _mm256_sub_pd(sxx, pv);
+                    syy = _mm256_sub_pd(syy, pv);
+                    let fx = _mm256_add_pd(_mm256_mul_pd(sxx, gx), _mm256_mul_pd(sxy, gy));
+                    let fy = _mm256_add_pd(_mm256_mul_pd(syx, gx), _mm256_mul_pd(syy, gy));
+                    let en = _mm256_mul_pd(
+                        _mm256_add_pd(_mm256_add_pd(pi, pj), pv),
+                        _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy)),
+                    );
+                    for (k, v) in [fx, fy, en].into_iter().enumerate() {
+                        let (l, u) = halves(_mm256_mul_pd(mj, v));
+                        acc[k] = _mm_add_pd(_mm_add_pd(acc[k], l), u);
+                    }
+                    // j's terms, −mᵢ f and +mᵢ e: bⱼ − mᵢf is bⱼ + (−mᵢ)f to the bit, so the force
+                    // goes in as one two-lane add per pair.
+                    let fxy = zip(_mm256_mul_pd(nmi, fx), _mm256_mul_pd(nmi, fy));
+                    let en = lanes(_mm256_mul_pd(mi, en));
+                    for l in 0..4 {
+                        let bj = &mut buf[j[l] - lo];
+                        // SAFETY: the buffer row holds three f64; the first two are added to.
+                        unsafe { add_to(bj.as_mut_ptr(), fxy[l]) };
+                        bj[2] += en[l];
+                    }
                 }
-            };
-            let mut sxx = t(s0, 0, r0);
-            let sxy = t(s1, 1, r1);
-            let syx = t(s2, 2, r2);
-            let mut syy = t(s3, 3, r3);
-            let vx = _mm256_sub_pd(vxi, vxj);
-            let vy = _mm256_sub_pd(vyi, vyj);
-            let vdx = _mm256_add_pd(_mm256_mul_pd(vx, xx), _mm256_mul_pd(vy, xy));
-            let dd = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(xx, xx), _mm256_mul_pd(xy, xy)),
-                eps,
-            );
-            let hv = _mm256_mul_pd(h, vdx);
-            let cm = _mm256_mul_pd(half, _mm256_add_pd(c0i, c0j));
-            let rm = _mm256_mul_pd(half, _mm256_add_pd(rhoi, rhoj));
-            let num = _mm256_mul_pd(
-                hv,
-                _mm256_sub_pd(
-                    _mm256_mul_pd(beta, hv),
-                    _mm256_mul_pd(_mm256_mul_pd(alpha, cm), dd),
-                ),
-            );
-            let pv = _mm256_div_pd(num, _mm256_mul_pd(_mm256_mul_pd(dd, dd), rm));
-            let pv = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(vdx, _mm256_setzero_pd()), pv);
-            sxx = _mm256_sub_pd(sxx, pv);
-            syy = _mm256_sub_pd(syy, pv);
-            let fx = _mm256_add_pd(_mm256_mul_pd(sxx, gx), _mm256_mul_pd(sxy, gy));
-            let fy = _mm256_add_pd(_mm256_mul_pd(syx, gx), _mm256_mul_pd(syy, gy));
-            let en = _mm256_mul_pd(
-                _mm256_add_pd(_mm256_add_pd(pi, pj), pv),
-                _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy)),
-            );
-            for (k, v) in [fx, fy, en].into_iter().enumerate() {
-                let (l, u) = halves(_mm256_mul_pd(mj, v));
-                acc[k] = _mm_add_pd(_mm_add_pd(acc[k], l), u);
+                rest_of_row::<ART>(di, pd, &row[n4..], c, acc, ai, buf, lo);
             }
-            // j's terms, −mᵢ f and +mᵢ e: bⱼ − mᵢf is bⱼ + (−mᵢ)f to the bit, so the force
-            // goes in as one two-lane add per pair.
-            let fxy = zip(_mm256_mul_pd(nmi, fx), _mm256_mul_pd(nmi, fy));
-            let en = lanes(_mm256_mul_pd(mi, en));
-            for l in 0..4 {
-                let bj = &mut buf[j[l] - lo];
-                // SAFETY: the buffer row holds three f64; the first two are added to.
-                unsafe { add_to(bj.as_mut_ptr(), fxy[l]) };
-                bj[2] += en[l];
-            }
-        }
-        rest_of_row::<ART>(di, pd, &row[n4..], c, acc, ai, buf, lo);
+
+        };
     }
+
+    four_lane_row!(
+        /// [`row`] over four pairs at a time in the lanes of an AVX register, then as [`row`]:
+        /// the same bits. Each lane computes its pair's terms with [`pairs2`]'s expressions, and
+        /// i's four lane sums are added into [`pairs2`]'s two, the lower half then the upper
+        /// (the order in which [`pairs2`] would have added those four pairs); j's are added pair
+        /// by pair.
+        ///
+        /// # Safety
+        /// The processor must have AVX2.
+        row4,
+        "avx2"
+    );
+    four_lane_row!(
+        /// [`row4`] compiled for AVX-512VL: the same bits.
+        ///
+        /// # Safety
+        /// The processor must have AVX2, AVX-512F and AVX-512VL.
+        row4_evex,
+        "avx2,avx512f,avx512vl"
+    );
 
     /// The pairs of `pairs` (an even number) two at a time, i's terms added to the lane sums
     /// `acc`, j's to `buf`.

@@ -453,6 +453,7 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         reorder_every: 0,
         simd: true,
         avx2: false,
+        avx512: false,
     });
 }
 

@@ -3,7 +3,8 @@
 //! diffusion (the two forms of the density pass's lanes) and the artificial stress (the two
 //! forms of the momentum pass's). The kernel values themselves are
 //! the scalar ones to the bit (`kernel::tests`). Four lanes (AVX2, `numerics.avx2`) give the
-//! two lanes' run to the bit.
+//! two lanes' run to the bit, and so do the four-lane loops compiled for AVX-512VL
+//! (`numerics.avx512`).
 
 mod common;
 
@@ -15,6 +16,10 @@ fn segal(simd: &str, diffusion: &str, art_eps: &str) -> Simulation {
 }
 
 fn segal_lanes(simd: &str, avx2: &str, diffusion: &str, art_eps: &str) -> Simulation {
+    segal_wide(simd, avx2, "false", diffusion, art_eps)
+}
+
+fn segal_wide(simd: &str, avx2: &str, avx512: &str, diffusion: &str, art_eps: &str) -> Simulation {
     let ls = common::load(
         "verification/segal.ron",
         &[
@@ -23,6 +28,7 @@ fn segal_lanes(simd: &str, avx2: &str, diffusion: &str, art_eps: &str) -> Simula
             ("numerics.art_stress_eps", art_eps),
             ("numerics.simd", simd),
             ("numerics.avx2", avx2),
+            ("numerics.avx512", avx512),
         ],
     );
     Simulation::new(ls)
@@ -91,6 +97,44 @@ fn four_lanes_give_the_two_lanes_run_to_the_bit() {
         assert_eq!(b.world.resource::<SimConfig>().avx2, has);
         if !has {
             eprintln!("no AVX2 on this processor: nothing to compare");
+            return;
+        }
+        for _ in 0..4_000 {
+            a.step().unwrap();
+            b.step().unwrap();
+        }
+        let (vmax, dxmax, dvmax) = common::state_difference(&a.state(), &b.state());
+        assert!(vmax > 1.0, "nothing moved: |v|max = {vmax}");
+        assert_eq!(
+            dxmax, 0.0,
+            "δ = {diffusion}, ε = {art_eps}: positions differ"
+        );
+        assert_eq!(
+            dvmax, 0.0,
+            "δ = {diffusion}, ε = {art_eps}: velocities differ"
+        );
+    }
+}
+
+/// The four-lane loops compiled for AVX-512VL against two lanes (segal at dx = 1 mm, 4,000
+/// steps, into the ramp): every position and velocity the same to the bit, with and without
+/// the diffusion and the artificial stress. Skipped where the processor has no AVX-512F and
+/// AVX-512VL (the setting then falls back, which the first assertion checks).
+#[test]
+fn avx512_build_of_four_lanes_gives_the_two_lanes_run_to_the_bit() {
+    #[cfg(target_arch = "x86_64")]
+    let has = std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl");
+    #[cfg(not(target_arch = "x86_64"))]
+    let has = false;
+    for (diffusion, art_eps) in [("0", "0.3"), ("0.1", "0")] {
+        let mut a = segal_wide("true", "false", "false", diffusion, art_eps);
+        let mut b = segal_wide("true", "true", "true", diffusion, art_eps);
+        assert!(!a.world.resource::<SimConfig>().avx512);
+        assert_eq!(b.world.resource::<SimConfig>().avx512, has);
+        if !has {
+            eprintln!("no AVX-512F and AVX-512VL on this processor: nothing to compare");
             return;
         }
         for _ in 0..4_000 {
