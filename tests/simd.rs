@@ -12,14 +12,10 @@ use ecap_ecs::Simulation;
 use ecap_ecs::resources::SimConfig;
 
 fn segal(simd: &str, diffusion: &str, art_eps: &str) -> Simulation {
-    segal_lanes(simd, "true", diffusion, art_eps)
+    segal_lanes(simd, "true", "true", diffusion, art_eps)
 }
 
-fn segal_lanes(simd: &str, avx2: &str, diffusion: &str, art_eps: &str) -> Simulation {
-    segal_wide(simd, avx2, "false", diffusion, art_eps)
-}
-
-fn segal_wide(simd: &str, avx2: &str, avx512: &str, diffusion: &str, art_eps: &str) -> Simulation {
+fn segal_lanes(simd: &str, avx2: &str, avx512: &str, diffusion: &str, art_eps: &str) -> Simulation {
     let ls = common::load(
         "verification/segal.ron",
         &[
@@ -80,23 +76,25 @@ fn lanes_agree_with_scalar_loops_with_diffusion_without_artificial_stress() {
     lanes_agree_with_scalar("0.1", "0");
 }
 
-/// Four lanes against two (segal at dx = 1 mm, 4,000 steps, into the ramp): every position
-/// and velocity the same to the bit, with and without the diffusion and the artificial
-/// stress (the four forms of the two passes' lanes). Skipped where the processor has no AVX2
-/// (the setting then falls back to two lanes, which the first assertion checks).
-#[test]
-fn four_lanes_give_the_two_lanes_run_to_the_bit() {
-    #[cfg(target_arch = "x86_64")]
-    let has = std::arch::is_x86_feature_detected!("avx2");
-    #[cfg(not(target_arch = "x86_64"))]
-    let has = false;
+/// Segal at dx = 1 mm, 4,000 steps (into the ramp), two lanes against the lanes that
+/// `numerics.avx2` = `avx2` and `numerics.avx512` = `avx512` select: every position and
+/// velocity the same to the bit, with and without the diffusion and the artificial stress
+/// (the four forms of the two passes' lanes). `on` reads whether the wider setting took
+/// effect, which it must exactly where the processor `has` the features; without them the
+/// setting falls back and there is nothing to compare.
+fn wider_lanes_give_the_two_lanes_run(
+    avx2: &str,
+    avx512: &str,
+    has: bool,
+    on: fn(&SimConfig) -> bool,
+) {
     for (diffusion, art_eps) in [("0", "0.3"), ("0.1", "0")] {
-        let mut a = segal_lanes("true", "false", diffusion, art_eps);
-        let mut b = segal_lanes("true", "true", diffusion, art_eps);
-        assert!(!a.world.resource::<SimConfig>().avx2);
-        assert_eq!(b.world.resource::<SimConfig>().avx2, has);
+        let mut a = segal_lanes("true", "false", "false", diffusion, art_eps);
+        let mut b = segal_lanes("true", avx2, avx512, diffusion, art_eps);
+        assert!(!on(a.world.resource::<SimConfig>()));
+        assert_eq!(on(b.world.resource::<SimConfig>()), has);
         if !has {
-            eprintln!("no AVX2 on this processor: nothing to compare");
+            eprintln!("the processor lacks the features: nothing to compare");
             return;
         }
         for _ in 0..4_000 {
@@ -116,10 +114,17 @@ fn four_lanes_give_the_two_lanes_run_to_the_bit() {
     }
 }
 
-/// The four-lane loops compiled for AVX-512VL against two lanes (segal at dx = 1 mm, 4,000
-/// steps, into the ramp): every position and velocity the same to the bit, with and without
-/// the diffusion and the artificial stress. Skipped where the processor has no AVX-512F and
-/// AVX-512VL (the setting then falls back, which the first assertion checks).
+/// Four lanes (AVX2) against two, to the bit.
+#[test]
+fn four_lanes_give_the_two_lanes_run_to_the_bit() {
+    #[cfg(target_arch = "x86_64")]
+    let has = std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    let has = false;
+    wider_lanes_give_the_two_lanes_run("true", "false", has, |c| c.avx2);
+}
+
+/// The four-lane loops compiled for AVX-512VL against two lanes, to the bit.
 #[test]
 fn avx512_build_of_four_lanes_gives_the_two_lanes_run_to_the_bit() {
     #[cfg(target_arch = "x86_64")]
@@ -128,28 +133,5 @@ fn avx512_build_of_four_lanes_gives_the_two_lanes_run_to_the_bit() {
         && std::arch::is_x86_feature_detected!("avx512vl");
     #[cfg(not(target_arch = "x86_64"))]
     let has = false;
-    for (diffusion, art_eps) in [("0", "0.3"), ("0.1", "0")] {
-        let mut a = segal_wide("true", "false", "false", diffusion, art_eps);
-        let mut b = segal_wide("true", "true", "true", diffusion, art_eps);
-        assert!(!a.world.resource::<SimConfig>().avx512);
-        assert_eq!(b.world.resource::<SimConfig>().avx512, has);
-        if !has {
-            eprintln!("no AVX-512F and AVX-512VL on this processor: nothing to compare");
-            return;
-        }
-        for _ in 0..4_000 {
-            a.step().unwrap();
-            b.step().unwrap();
-        }
-        let (vmax, dxmax, dvmax) = common::state_difference(&a.state(), &b.state());
-        assert!(vmax > 1.0, "nothing moved: |v|max = {vmax}");
-        assert_eq!(
-            dxmax, 0.0,
-            "δ = {diffusion}, ε = {art_eps}: positions differ"
-        );
-        assert_eq!(
-            dvmax, 0.0,
-            "δ = {diffusion}, ε = {art_eps}: velocities differ"
-        );
-    }
+    wider_lanes_give_the_two_lanes_run("true", "true", has, |c| c.avx512);
 }
