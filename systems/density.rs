@@ -76,14 +76,14 @@ pub fn density(
     let nl = &mut *nl;
     match (delta > 0.0, fuse) {
         #[cfg(target_arch = "x86_64")]
-        (diff, true) if cfg.simd => match (diff, cfg.avx2, cfg.avx512) {
-            (true, _, true) => lanes::sums::<true, true, true>(nl, &rec, k, &mut scr),
-            (false, _, true) => lanes::sums::<false, true, true>(nl, &rec, k, &mut scr),
-            (true, true, false) => lanes::sums::<true, true, false>(nl, &rec, k, &mut scr),
-            (false, true, false) => lanes::sums::<false, true, false>(nl, &rec, k, &mut scr),
-            (true, false, false) => lanes::sums::<true, false, false>(nl, &rec, k, &mut scr),
-            (false, false, false) => lanes::sums::<false, false, false>(nl, &rec, k, &mut scr),
-        },
+        (diff, true) if cfg.simd => {
+            let wide = (cfg.avx2, cfg.avx512);
+            if diff {
+                lanes::sums::<true>(nl, &rec, k, &mut scr, wide)
+            } else {
+                lanes::sums::<false>(nl, &rec, k, &mut scr, wide)
+            }
+        }
         (true, true) => sums::<true, true>(nl, &rec, k, &mut scr),
         (true, false) => sums::<true, false>(nl, &rec, k, &mut scr),
         (false, true) => sums::<false, true>(nl, &rec, k, &mut scr),
@@ -188,13 +188,14 @@ mod lanes {
     use std::arch::x86_64::*;
 
     /// The continuity, velocity-gradient and (with `DIFF`) diffusion sums of every row;
-    /// with `AVX2`, four pairs at a time ([`row_sums4`], the same bits), with `AVX512` the
-    /// same rows compiled for AVX-512VL ([`row_sums4_evex`]).
-    pub fn sums<const DIFF: bool, const AVX2: bool, const AVX512: bool>(
+    /// with `avx2` (`SimConfig::avx2`), four pairs at a time ([`row_sums4`], the same bits),
+    /// with `avx512` too the same rows compiled for AVX-512VL ([`row_sums4_evex`]).
+    pub fn sums<const DIFF: bool>(
         nl: &mut NeighborList,
         rec: &[PairRec],
         k: crate::kernel::CubicSpline,
         scr: &mut PairScratch<[f64; 6]>,
+        (avx2, avx512): (bool, bool),
     ) {
         let eps2 = 0.01 * k.h * k.h;
         pair_pass_compact_rows(
@@ -204,18 +205,16 @@ mod lanes {
             |i| rec[i],
             k.support2(),
             |ri, j| (ri.x - rec[j].x).length_squared(),
-            |ri, row, ai, buf, lo| {
-                if AVX512 {
-                    // SAFETY: `avx512` is set only where the processor was found to have
-                    // AVX2, AVX-512F and AVX-512VL (`SimConfig::avx512`).
-                    unsafe { row_sums4_evex::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) }
-                } else if AVX2 {
-                    // SAFETY: `avx2` is set only where the processor was found to have
-                    // AVX2 (`SimConfig::avx2`).
-                    unsafe { row_sums4::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) }
+            // SAFETY: `avx512` is set only where the processor was found to have AVX2,
+            // AVX-512F and AVX-512VL, `avx2` only where it has AVX2 (`SimConfig`); SSE2 is
+            // part of every x86-64 target.
+            |ri, row, ai, buf, lo| unsafe {
+                if avx512 {
+                    row_sums4_evex::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo)
+                } else if avx2 {
+                    row_sums4::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo)
                 } else {
-                    // SAFETY: SSE2 is part of every x86-64 target (the baseline).
-                    unsafe { row_sums::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo) }
+                    row_sums::<DIFF>(ri, rec, row, k, eps2, ai, buf, lo)
                 }
             },
         );

@@ -352,38 +352,24 @@ fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
 ) {
     #[cfg(target_arch = "x86_64")]
     if STORED && c.simd && (!ART || POW4) {
-        if c.avx512 {
-            pair_pass_active_rows(
-                nl,
-                pd.len(),
-                scr,
-                |i| &pd[i],
-                // SAFETY: `avx512` is set only where the processor was found to have AVX2,
-                // AVX-512F and AVX-512VL (`SimConfig::avx512`).
-                |&di, row, ai, buf, lo| unsafe {
+        pair_pass_active_rows(
+            nl,
+            pd.len(),
+            scr,
+            |i| &pd[i],
+            // SAFETY: `avx512` is set only where the processor was found to have AVX2,
+            // AVX-512F and AVX-512VL, `avx2` only where it has AVX2 (`SimConfig`); SSE2 is
+            // part of every x86-64 target.
+            |&di, row, ai, buf, lo| unsafe {
+                if c.avx512 {
                     lanes::row4_evex::<ART>(di, pd, row, c, ai, buf, lo)
-                },
-            );
-        } else if c.avx2 {
-            pair_pass_active_rows(
-                nl,
-                pd.len(),
-                scr,
-                |i| &pd[i],
-                // SAFETY: `avx2` is set only where the processor was found to have AVX2
-                // (`SimConfig::avx2`).
-                |&di, row, ai, buf, lo| unsafe { lanes::row4::<ART>(di, pd, row, c, ai, buf, lo) },
-            );
-        } else {
-            pair_pass_active_rows(
-                nl,
-                pd.len(),
-                scr,
-                |i| &pd[i],
-                // SAFETY: SSE2 is part of every x86-64 target (the baseline of the target).
-                |&di, row, ai, buf, lo| unsafe { lanes::row::<ART>(di, pd, row, c, ai, buf, lo) },
-            );
-        }
+                } else if c.avx2 {
+                    lanes::row4::<ART>(di, pd, row, c, ai, buf, lo)
+                } else {
+                    lanes::row::<ART>(di, pd, row, c, ai, buf, lo)
+                }
+            },
+        );
         return;
     }
     if STORED {
