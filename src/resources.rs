@@ -33,6 +33,9 @@ pub struct SimConfig {
     /// Coulomb friction coefficient µ of walls and punch (`numerics.wall_friction`; 0:
     /// frictionless).
     pub wall_friction: f64,
+    /// Coulomb friction coefficient µ between bodies (`numerics.body_friction`; 0:
+    /// frictionless).
+    pub body_friction: f64,
     /// Quasi-static time scale S = v_sim / v_phys (1 when the run is not sped up).
     pub time_scale: f64,
     /// Damping of debris contacts as a fraction of critical (`numerics.debris_damping`).

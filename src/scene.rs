@@ -278,9 +278,17 @@ pub struct Numerics {
     /// default: frictionless, as in the paper). Each wall contact then also pushes against
     /// the particle's sliding velocity relative to the wall with µ times its normal force,
     /// capped so that it at most halts the sliding within the step (see
-    /// [`crate::systems::wall_contact`]). Contacts between bodies stay frictionless.
+    /// [`crate::systems::wall_contact`]). Contacts between bodies stay frictionless unless
+    /// `body_friction` is set.
     #[serde(default)]
     pub wall_friction: f64,
+    /// Coulomb friction coefficient µ between particles of different deformable bodies (core
+    /// and can, block and block; 0, the default: frictionless, as in the paper). Each body
+    /// contact then also pushes against the pair's sliding velocity with µ times its normal
+    /// force, capped so that it at most halves the sliding within the step (a regularised
+    /// stick; see [`crate::systems::body_contact`]).
+    #[serde(default)]
+    pub body_friction: f64,
     /// Correct the velocity gradient with M⁻¹ (Randles & Libersky 1996) so that it is exact
     /// for linear fields near free surfaces too, and use the same corrected kernel gradient in
     /// the stress term of the momentum equation (Bonet & Lok 1999).
@@ -778,6 +786,7 @@ fn validate(
     c.range("numerics.wall_penalty", n.wall_penalty, 0.0, 100.0, false)?;
     c.range("numerics.debris_damping", n.debris_damping, 0.0, 2.0, true)?;
     c.range("numerics.wall_friction", n.wall_friction, 0.0, 2.0, true)?;
+    c.range("numerics.body_friction", n.body_friction, 0.0, 2.0, true)?;
     c.range(
         "numerics.wall_range_over_dx",
         n.wall_range_over_dx,

@@ -220,7 +220,14 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         v.push(PlannedSystem {
             name: "body_contact",
             set: SphSet::Contact,
-            reason: Some(format!("bodies {names:?} touch through contact only")),
+            reason: Some(if sc.numerics.body_friction > 0.0 {
+                format!(
+                    "bodies {names:?} touch through contact only, with Coulomb friction µ = {}",
+                    sc.numerics.body_friction
+                )
+            } else {
+                format!("bodies {names:?} touch through contact only")
+            }),
         });
     }
     v.push(core("integrate", SphSet::Integrate));

@@ -279,6 +279,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         wall_penalty: nm.wall_penalty,
         wall_range: nm.wall_range_over_dx * dx,
         wall_friction: nm.wall_friction,
+        body_friction: nm.body_friction,
         time_scale,
         dt_collapse_fraction: nm.dt_collapse_fraction,
         gradient_correction: nm.gradient_correction,

@@ -31,12 +31,26 @@
 //! an effective friction coefficient (tangential impulse / normal impulse) of 0.27. With the
 //! normal above (measured with the Lennard-Jones form): 0.25 % and |μ_eff| ≈ 6×10⁻³.
 //!
-//! Only the normal, repulsive part exists: no tangential force (frictionless, as the paper's
-//! §2.2 states for every contact) and no attraction (the force is cut at d = r₀, so nothing
-//! sticks). nᵢⱼ = −nⱼᵢ, d and t are the same seen from either side, and each particle sees the
-//! pair once from its own (symmetric) candidate list, so Fᵢⱼ = −Fⱼᵢ bit for bit and linear
-//! momentum is conserved to round-off. Angular momentum is not exactly conserved where nᵢⱼ
-//! differs from the line of centres (as for any smoothed-normal contact).
+//! By default only the normal, repulsive part exists: no tangential force (frictionless, as
+//! the paper's §2.2 states for every contact) and no attraction (the force is cut at d = r₀, so
+//! nothing sticks). nᵢⱼ = −nⱼᵢ, d and t are the same seen from either side, and each particle
+//! sees the pair once from its own (symmetric) candidate list, so Fᵢⱼ = −Fⱼᵢ bit for bit and
+//! linear momentum is conserved to round-off. Angular momentum is not exactly conserved where
+//! nᵢⱼ differs from the line of centres (as for any smoothed-normal contact).
+//!
+//! **Body friction** (`numerics.body_friction` µ > 0; the paper's contacts are frictionless):
+//! each pair in contact also pushes against its sliding velocity
+//! v_t = vᵢⱼ − (vᵢⱼ·ê)ê (ê the unit pair direction, vᵢⱼ = vᵢ − vⱼ) with Coulomb's µ times the
+//! pair's normal force |Fⁿᵢⱼ|,
+//!
+//! Fᵢⱼ −= min(µ |Fⁿᵢⱼ|, μᵢⱼ |v_t| / (2 N dt)) v_t/|v_t|,  N = [`FRICTION_PARTNERS`],
+//!
+//! the cap being a regularised stick as for the walls: the pair's own relative motion obeys
+//! μᵢⱼ v̇_t = −F_t, so one pair alone at most halves its sliding in a step, and a particle with
+//! up to N partners at most halves its own. It is antisymmetric bit for bit like the normal
+//! part (v_t and ê change sign together), so momentum stays conserved to round-off. The heat
+//! it makes is not added to any particle's internal energy. With µ = 0 the frictionless loop
+//! runs, to the bit as before.
 //!
 //! References: J.J. Monaghan, J. Comput. Phys. 110 (1994) 399 (repulsive boundary force);
 //! the paper's eq. (19) and §2.2 ("penalty function method", frictionless contact);
@@ -46,11 +60,15 @@
 use crate::components::{Acceleration, Damage, Density, Kinematics, Material, Particle};
 use crate::kernel::CubicSpline;
 use crate::particle_table;
-use crate::resources::{NeighborList, SimConfig};
+use crate::resources::{NeighborList, SimClock, SimConfig};
 use crate::systems::wall_contact::linear_penalty;
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
+
+/// Contact partners a particle on a flat face of another body has within r₀ (one across, two
+/// diagonal when pressed): the stick cap of body friction divides a pair's share by it.
+pub const FRICTION_PARTNERS: f64 = 3.0;
 
 /// |∇c|·h below which the other bodies' colour field gives no normal (far from them ~0, at a
 /// flat face one spacing away ~0.5).
@@ -120,6 +138,24 @@ pub fn pair_direction(rel: DVec2, ni: DVec2, nj: DVec2, r0: f64) -> DVec2 {
     linear_penalty(r, r0) * e
 }
 
+/// Coulomb friction force of one pair (to be subtracted from Fᵢⱼ): min(µ|Fⁿ|, `stick`·|v_t|)
+/// along the sliding velocity v_t, the part of `vrel` = vᵢ − vⱼ across the normal force
+/// `fnorm` = Fⁿᵢⱼ; `stick` = μᵢⱼ/(2 N dt). Antisymmetric in (i, j) bit for bit.
+#[inline(always)]
+pub fn friction(fnorm: DVec2, vrel: DVec2, mu: f64, stick: f64) -> DVec2 {
+    let fl = fnorm.length();
+    if fl == 0.0 {
+        return DVec2::ZERO;
+    }
+    let n = fnorm / fl;
+    let vt = vrel - vrel.dot(n) * n;
+    let s = vt.length();
+    if s == 0.0 {
+        return DVec2::ZERO;
+    }
+    ((mu * fl).min(stick * s) / s) * vt
+}
+
 /// The contact distance r₀ of body contact: one particle spacing.
 pub fn range(dx: f64) -> f64 {
     dx
@@ -137,6 +173,7 @@ pub fn body_contact(
     )>,
     nl: Res<NeighborList>,
     cfg: Res<SimConfig>,
+    clock: Res<SimClock>,
     mut scratch: Local<ContactScratch>,
 ) {
     let Some((kin, part, mat, den, dmg, mut acc)) = particle_table!(q) else {
@@ -149,6 +186,13 @@ pub fn body_contact(
     let kernel = cfg.kernel;
     let r0 = range(cfg.dx);
     let k = cfg.wall_penalty;
+    let mu = cfg.body_friction;
+    // The stick cap's 1/(2 N dt), 0 before the first step has a size.
+    let stick = if clock.dt > 0.0 {
+        0.5 / (FRICTION_PARTNERS * clock.dt)
+    } else {
+        0.0
+    };
     // Only the particles with a contact candidate within r₀ plus the skin at the last list
     // build take part: no other row can have one within r₀ now (the build's skin bound).
     // **Decision (speed)**: before, every row with a candidate within the list radius
@@ -218,7 +262,12 @@ pub fn body_contact(
                 }
                 let mj = part[j].mass;
                 let c = ci.min(mat[j].cl);
-                f += (mi * mj / (mi + mj)) * (k * c * c) * e;
+                let red = mi * mj / (mi + mj);
+                let fnorm = red * (k * c * c) * e;
+                f += fnorm;
+                if mu > 0.0 {
+                    f -= friction(fnorm, kin[i].v - kin[j].v, mu, red * stick);
+                }
             }
             f / mi
         })
@@ -258,6 +307,22 @@ mod tests {
         let c = pair_direction(rel, DVec2::ZERO, DVec2::ZERO, r0);
         assert!(c.perp_dot(rel).abs() < 1e-12 && c.dot(rel) > 0.0);
         assert_eq!(c, -pair_direction(-rel, DVec2::ZERO, DVec2::ZERO, r0));
+    }
+
+    #[test]
+    fn friction_opposes_sliding_is_capped_and_antisymmetric() {
+        let fnorm = DVec2::new(0.0, 2.0);
+        // Sliding along +x with a normal component: only the tangential part is opposed.
+        let vrel = DVec2::new(3.0, -1.0);
+        let f = friction(fnorm, vrel, 0.3, 100.0);
+        assert_eq!(f, DVec2::new(0.3 * 2.0, 0.0));
+        assert_eq!(friction(-fnorm, -vrel, 0.3, 100.0), -f);
+        // Capped by the stick: stick·|v_t|.
+        let g = friction(fnorm, vrel, 0.3, 0.1);
+        assert!((g.x - 0.3).abs() < 1e-15 && g.y == 0.0, "{g}");
+        // No sliding, or no normal force: nothing.
+        assert_eq!(friction(fnorm, DVec2::new(0.0, 4.0), 0.3, 1.0), DVec2::ZERO);
+        assert_eq!(friction(DVec2::ZERO, vrel, 0.3, 1.0), DVec2::ZERO);
     }
 
     #[test]

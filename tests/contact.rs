@@ -3,7 +3,9 @@
 //! onto another slides along its face without losing tangential velocity. Wall friction
 //! (`systems/wall_contact.rs`, `numerics.wall_friction`): a block pressed onto a wall and
 //! sliding takes Coulomb's µ times the normal impulse, and a block pulled along the wall
-//! with less than µ times the pressing force sticks.
+//! with less than µ times the pressing force sticks. Body friction
+//! (`systems/body_contact.rs`, `numerics.body_friction`): the same two checks between two
+//! blocks.
 
 use bevy_ecs::prelude::*;
 use ecap_ecs::components::{Acceleration, Particle};
@@ -138,28 +140,40 @@ fn load_body(load: Res<Load>, mut q: Query<(&Particle, &mut Acceleration)>) {
     }
 }
 
-#[test]
-fn pressed_block_slides_without_friction() {
-    // Lower block 10 × 2.5 mm clamped over its two bottom rows; upper block 2.5 × 2.5 mm resting
-    // on it (faces touching: particle rows dx apart) and sliding at 10 m/s over 1 mm = 4 dx.
-    let v_t = 10.0;
-    let bodies = r#"
+/// What a block on another block did: the tangential momentum it lost over its normal
+/// impulse (the effective friction coefficient), its slide in dx, its final velocity, the closest its
+/// bottom row came to the base's top row in dx, and the steps taken.
+struct BodySlide {
+    mu_eff: f64,
+    slid_dx: f64,
+    v: DVec2,
+    min_gap_dx: f64,
+    steps: u32,
+}
+
+/// Lower block 10 × 2.5 mm clamped over its two bottom rows; upper block 2.5 × 2.5 mm resting
+/// on it (faces touching: particle rows dx apart), pressed with `PRESS_G`, pulled along with
+/// `along`, moving at `v0`, for `t_end`, with body friction `mu`.
+fn body_slide(mu: f64, v0: f64, along: f64, t_end: f64) -> BodySlide {
+    let bodies = format!(
+        r#"
         BodySpec(name: "base", material: "steel",
                  shape: Rectangle(min: (0.0, -0.0025), max: (0.010, 0.0)),
                  fixed: [Rect(min: (-0.001, -0.003), max: (0.011, -0.002))]),
         BodySpec(name: "slider", material: "steel",
                  shape: Rectangle(min: (0.001, 0.0), max: (0.0035, 0.0025)),
-                 velocity: Uniform(vx: 10.0, vy: 0.0)),"#;
-    let ls = load_str(&scene("slide", bodies, 1.0), "slide", &[]).unwrap();
+                 velocity: Uniform(vx: {v0}, vy: 0.0)),"#
+    );
+    let text = scene_with("slide", &bodies, "", &format!(", body_friction: {mu}"), 1.0);
+    let ls = load_str(&text, "slide", &[]).unwrap();
     let mut sim = Simulation::builder(ls)
         .add_systems(load_body.in_set(SphSet::Repulsion))
         .build();
     sim.world.insert_resource(Load {
         body: 1,
         down: PRESS_G,
-        along: 0.0,
+        along,
     });
-    let t_end = 4.0 * DX / v_t;
     let (x0, _, p0, m) = body_com(&mut sim, 1);
     let (mut min_gap, mut steps) = (f64::INFINITY, 0);
     while sim.clock().t < t_end {
@@ -180,24 +194,86 @@ fn pressed_block_slides_without_friction() {
     }
     let t = sim.clock().t;
     let (x1, v1, p1, _) = body_com(&mut sim, 1);
-    // Friction would take μ·(normal impulse) ≈ μ·M g t of tangential momentum.
-    let mu_eff = (p0.x - p1.x) / (m * PRESS_G * t);
+    // Friction takes µ·(normal impulse) of tangential momentum (plus the pull's); the normal
+    // impulse is the press's M g t plus the vertical momentum gained.
+    let mu_eff = (p0.x + m * along * t - p1.x) / (m * PRESS_G * t + p1.y - p0.y);
+    BodySlide {
+        mu_eff,
+        slid_dx: (x1.x - x0.x) / DX,
+        v: v1,
+        min_gap_dx: min_gap / DX,
+        steps,
+    }
+}
+
+#[test]
+fn pressed_block_slides_without_friction() {
+    // Sliding at 10 m/s over 1 mm = 4 dx.
+    let v_t = 10.0;
+    let s = body_slide(0.0, v_t, 0.0, 4.0 * DX / v_t);
     eprintln!(
-        "slide: {steps} steps, t = {t:.3e} s, slid {:.2} dx, v_x {:.5} m/s (from {v_t}), \
-         effective friction {mu_eff:.2e}, min face gap {:.3} dx, v_y {:.3e}",
-        (x1.x - x0.x) / DX,
-        v1.x,
-        min_gap / DX,
-        v1.y
+        "slide: {} steps, slid {:.2} dx, v_x {:.5} m/s (from {v_t}), effective friction {:.2e}, \
+         min face gap {:.3} dx, v_y {:.3e}",
+        s.steps, s.slid_dx, s.v.x, s.mu_eff, s.min_gap_dx, s.v.y
     );
-    assert!(min_gap > 0.5 * DX, "faces closer than dx/2: {min_gap:e}");
+    assert!(s.min_gap_dx > 0.5, "faces closer than dx/2: {} dx", s.min_gap_dx);
     assert!(
-        (v1.x - v_t).abs() < 0.01 * v_t,
+        (s.v.x - v_t).abs() < 0.01 * v_t,
         "tangential velocity {} vs {v_t}",
-        v1.x
+        s.v.x
     );
     // Along the bare line of centres this run loses 11 % of v_x (μ_eff = 0.27).
-    assert!(mu_eff.abs() < 0.02, "effective friction {mu_eff}");
+    assert!(s.mu_eff.abs() < 0.02, "effective friction {}", s.mu_eff);
+    assert!(s.slid_dx > 3.9, "slid {} dx", s.slid_dx);
+}
+
+#[test]
+fn block_sliding_on_a_block_takes_coulomb_friction() {
+    // `numerics.body_friction`: sliding at 10 m/s over 4 dx, every contact slips, so the
+    // slider loses µ times its normal impulse (the frictionless contact itself takes < 0.02).
+    // The normal impulse is measured: the slider, set down with unloaded contacts, bounces,
+    // and over this short window it is ≈ 1.3 M g t.
+    let t_end = 4.0 * DX / 10.0;
+    for mu in [0.1, 0.3] {
+        let s = body_slide(mu, 10.0, 0.0, t_end);
+        eprintln!(
+            "body friction µ = {mu}: effective {:.4}, slid {:.2} dx, v_x {:.4} m/s, min gap {:.3} dx",
+            s.mu_eff, s.slid_dx, s.v.x, s.min_gap_dx
+        );
+        assert!(
+            (s.mu_eff - mu).abs() < 0.05 * mu,
+            "µ = {mu}: effective friction {}",
+            s.mu_eff
+        );
+        assert!(s.min_gap_dx > 0.5, "faces closer than dx/2: {} dx", s.min_gap_dx);
+    }
+}
+
+#[test]
+fn block_pulled_on_a_block_below_the_friction_limit_sticks() {
+    // Pulled along with half µ g, a block at rest on another stays put; with twice µ g it
+    // slides at (2 − 1) µ g.
+    let (mu, t_end) = (0.3, 1.0e-4);
+    let stick = body_slide(mu, 0.0, 0.5 * mu * PRESS_G, t_end);
+    let slip = body_slide(mu, 0.0, 2.0 * mu * PRESS_G, t_end);
+    eprintln!(
+        "on a block, pulled at 0.5 µg: slid {:.2e} dx, v_x {:.2e} m/s; at 2 µg: slid {:.3} dx, \
+         v_x {:.4} m/s",
+        stick.slid_dx, stick.v.x, slip.slid_dx, slip.v.x
+    );
+    // Without friction the half-µg pull would move the block ½ a t² = 0.12 dx.
+    let free = 0.5 * 0.5 * mu * PRESS_G * t_end * t_end / DX;
+    assert!(
+        stick.slid_dx.abs() < 0.05 * free,
+        "stuck block slid {} dx (free: {free} dx)",
+        stick.slid_dx
+    );
+    let v_expected = mu * PRESS_G * t_end;
+    assert!(
+        (slip.v.x - v_expected).abs() < 0.1 * v_expected,
+        "sliding block: v_x {} against {v_expected}",
+        slip.v.x
+    );
 }
 
 #[test]

@@ -443,6 +443,7 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         wall_penalty: 1.0,
         wall_range: 0.5 * dx,
         wall_friction: 0.0,
+        body_friction: 0.0,
         time_scale: 1.0,
         gradient_correction: false,
         debris_damping: 0.0,
