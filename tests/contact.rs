@@ -216,7 +216,11 @@ fn pressed_block_slides_without_friction() {
          min face gap {:.3} dx, v_y {:.3e}",
         s.steps, s.slid_dx, s.v.x, s.mu_eff, s.min_gap_dx, s.v.y
     );
-    assert!(s.min_gap_dx > 0.5, "faces closer than dx/2: {} dx", s.min_gap_dx);
+    assert!(
+        s.min_gap_dx > 0.5,
+        "faces closer than dx/2: {} dx",
+        s.min_gap_dx
+    );
     assert!(
         (s.v.x - v_t).abs() < 0.01 * v_t,
         "tangential velocity {} vs {v_t}",
@@ -245,7 +249,11 @@ fn block_sliding_on_a_block_takes_coulomb_friction() {
             "µ = {mu}: effective friction {}",
             s.mu_eff
         );
-        assert!(s.min_gap_dx > 0.5, "faces closer than dx/2: {} dx", s.min_gap_dx);
+        assert!(
+            s.min_gap_dx > 0.5,
+            "faces closer than dx/2: {} dx",
+            s.min_gap_dx
+        );
     }
 }
 
