@@ -61,7 +61,7 @@ use crate::components::{Acceleration, Damage, Density, Kinematics, Material, Par
 use crate::kernel::CubicSpline;
 use crate::particle_table;
 use crate::resources::{NeighborList, SimClock, SimConfig};
-use crate::systems::wall_contact::linear_penalty;
+use crate::systems::wall_contact::{coulomb_friction, linear_penalty};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -147,13 +147,7 @@ pub fn friction(fnorm: DVec2, vrel: DVec2, mu: f64, stick: f64) -> DVec2 {
     if fl == 0.0 {
         return DVec2::ZERO;
     }
-    let n = fnorm / fl;
-    let vt = vrel - vrel.dot(n) * n;
-    let s = vt.length();
-    if s == 0.0 {
-        return DVec2::ZERO;
-    }
-    ((mu * fl).min(stick * s) / s) * vt
+    coulomb_friction(fnorm / fl, fl, vrel, mu, stick)
 }
 
 /// The contact distance r₀ of body contact: one particle spacing.

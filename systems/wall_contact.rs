@@ -54,6 +54,21 @@ pub fn linear_penalty(d: f64, r0: f64) -> f64 {
     if d >= r0 { 0.0 } else { (r0 - d) / (r0 * r0) }
 }
 
+/// The regularised Coulomb friction shared by wall and body contact: the part of `vrel`
+/// across the unit normal `n`, v_t, opposed with min(µ·`normal`, `stick`·|v_t|) along
+/// v_t/|v_t| (the value to subtract; zero without sliding). `normal` is the contact's normal
+/// force or acceleration, `stick` the same per unit sliding speed that at most halves the
+/// sliding in a step. Odd in (n, vrel) together, so a pair's two sides cancel bit for bit.
+#[inline(always)]
+pub fn coulomb_friction(n: DVec2, normal: f64, vrel: DVec2, mu: f64, stick: f64) -> DVec2 {
+    let vt = vrel - vrel.dot(n) * n;
+    let s = vt.length();
+    if s == 0.0 {
+        return DVec2::ZERO;
+    }
+    vt * ((mu * normal).min(stick * s) / s)
+}
+
 /// Adds the wall and punch penalty accelerations; records the reaction per boundary.
 pub fn wall_contact(
     mut q: Query<(
@@ -168,13 +183,7 @@ fn contacts<const FRICTION: bool>(
                     let an = dcoef * linear_penalty(d, r0) * wt;
                     let mut a = an * n;
                     if FRICTION {
-                        let vrel = vi - snap.v[b];
-                        let vt = vrel - vrel.dot(n) * n;
-                        let s = vt.length();
-                        if s > 0.0 {
-                            let at = (law.mu * an).min(wt * s * law.half_inv_dt);
-                            a -= vt * (at / s);
-                        }
+                        a -= coulomb_friction(n, an, vi - snap.v[b], law.mu, wt * law.half_inv_dt);
                     }
                     out.a += a;
                     f[snap.boundary[b] as usize] -= part[i].mass * a;
