@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod components;
+pub mod cracks;
 pub mod die;
 pub mod export;
 pub mod kernel;

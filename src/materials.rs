@@ -102,20 +102,91 @@ pub enum TriaxialitySign {
     Paper,
 }
 
-/// Johnson-Cook fracture strain (paper eq. 13) with Børvik-type linear damage evolution
+/// Which ductile-fracture criterion a [`DamageLaw`] integrates.
+///
+/// All three accumulate D in the plastic increment, so that at a constant stress state D
+/// reaches D_c after a closed-form strain (see [`DamageLaw::increment`]):
+/// - [`DamageCriterion::JohnsonCook`]: the paper's (12)–(13), ΔD = D_c Δε_p/(ε_f(η) − ε_d)
+///   (G.R. Johnson, W.H. Cook, Eng. Fract. Mech. 21 (1985) 31; T. Børvik et al., Eur. J.
+///   Mech. A/Solids 20 (2001) 685);
+/// - [`DamageCriterion::TriaxialityCutoff`]: the same with no damage below a cut-off
+///   triaxiality η_c (Y. Bao, T. Wierzbicki, Eng. Fract. Mech. 72 (2005) 1049, who found no
+///   fracture below η = −1/3 in their tests and proposed that value);
+/// - [`DamageCriterion::CockcroftLatham`]: the normalised Cockcroft–Latham integral
+///   D = D_c ∫ ⟨σ₁⟩/σ_eq dε_p / C, failure at D = D_c (M.G. Cockcroft, D.J. Latham, J. Inst.
+///   Metals 96 (1968) 33; normalised by σ_eq as in S.I. Oh, C.C. Chen, S. Kobayashi, J. Eng.
+///   Ind. 101 (1979) 36, the default criterion of metal-forming FE codes such as DEFORM).
+///   ⟨σ₁⟩ is the largest principal stress where it is tensile, 0 otherwise: no damage without
+///   a tensile principal stress. In uniaxial tension σ₁ = σ_eq, so C is the uniaxial tensile
+///   fracture strain. D₁–D₅ and the triaxiality range are not used.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum DamageCriterion {
+    /// The paper's (12)–(13) as printed.
+    #[default]
+    JohnsonCook,
+    /// (12)–(13) with no damage where η < `eta_c` (standard convention).
+    TriaxialityCutoff {
+        /// Cut-off triaxiality η_c (Bao & Wierzbicki: −1/3).
+        eta_c: f64,
+    },
+    /// Normalised Cockcroft–Latham: failure when ∫ ⟨σ₁⟩/σ_eq dε_p reaches `c`.
+    CockcroftLatham {
+        /// C: the critical value of the integral, the uniaxial tensile fracture strain.
+        c: f64,
+    },
+}
+
+/// The stress state a damage criterion reads: triaxiality η = σ_m/σ_eq (standard convention)
+/// and the largest principal stress over σ_eq.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StressState {
+    /// η = σ_m/σ_eq = −P/σ_eq.
+    pub eta: f64,
+    /// σ₁/σ_eq, σ₁ the largest principal stress (tension positive, σ_zz included).
+    pub s1_ratio: f64,
+}
+
+impl StressState {
+    /// The state of a stress −P I + τ (τ with its τ_zz, plane strain) whose von Mises stress
+    /// is `seq`; both ratios 0 where σ_eq is negligible against `shear` (no deviatoric stress,
+    /// so no plastic flow and no damage).
+    pub fn of(p: f64, tau: &[f64; 4], seq: f64, shear: f64) -> Self {
+        if !(seq > 1e-12 * shear && seq > 0.0) {
+            return Self::default();
+        }
+        let c = 0.5 * (tau[0] + tau[1]);
+        let r = (0.25 * (tau[0] - tau[1]) * (tau[0] - tau[1]) + tau[3] * tau[3]).sqrt();
+        let t1 = (c + r).max(tau[2]);
+        Self {
+            eta: -p / seq,
+            s1_ratio: (t1 - p) / seq,
+        }
+    }
+}
+
+/// A ductile-damage law: the criterion ([`DamageCriterion`]) and, for the Johnson-Cook
+/// criteria, the fracture strain (paper eq. 13) with Børvik-type linear damage evolution
 /// (paper eq. 12).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DamageLaw {
-    /// D₁ of eq. (13).
+    /// The criterion. Default [`DamageCriterion::JohnsonCook`].
+    #[serde(default)]
+    pub criterion: DamageCriterion,
+    /// D₁ of eq. (13) (Johnson-Cook criteria; default 0).
+    #[serde(default)]
     pub d1: f64,
     /// D₂ of eq. (13).
+    #[serde(default)]
     pub d2: f64,
     /// D₃ of eq. (13), multiplying η in the convention given by `triaxiality_sign`.
+    #[serde(default)]
     pub d3: f64,
     /// D₄, strain-rate term of eq. (13).
+    #[serde(default)]
     pub d4: f64,
     /// D₅, temperature term of eq. (13).
+    #[serde(default)]
     pub d5: f64,
     /// ε_d: equivalent plastic strain at which damage starts to evolve. Paper: 1×10⁻⁶.
     #[serde(default = "eps_d_default")]
@@ -298,6 +369,59 @@ impl DamageLaw {
         } else {
             f64::INFINITY
         }
+    }
+
+    /// Damage increment for one return-mapping increment `dep` that ended at `eps_p`, at a
+    /// fixed stress state, rate ratio ε̇/ε̇₀ and T*: returns (ΔD, ε_f), where ε_f is the
+    /// fracture strain the criterion gives at this state (for Cockcroft–Latham C/(σ₁/σ_eq),
+    /// +∞ without tension). Only the part of the increment above the onset strain ε_d counts.
+    ///
+    /// At a constant state D = D_c(ε_p − ε_d)/(ε_f − ε_d) for the Johnson-Cook criteria (0
+    /// below a cut-off) and D = D_c ⟨σ₁/σ_eq⟩(ε_p − ε_d)/C for Cockcroft–Latham, whatever
+    /// the step size. ΔD is +∞ where a Johnson-Cook law gives ε_f ≤ ε_d
+    /// ([`DamageLaw::damage_rate`]).
+    pub fn increment(
+        &self,
+        eps_p: f64,
+        dep: f64,
+        state: StressState,
+        rate_ratio: f64,
+        t_star: f64,
+    ) -> (f64, f64) {
+        let above_onset = eps_p - (eps_p - dep).max(self.onset_strain);
+        match self.criterion {
+            DamageCriterion::JohnsonCook => {
+                self.jc_increment(eps_p, above_onset, state.eta, rate_ratio, t_star)
+            }
+            DamageCriterion::TriaxialityCutoff { eta_c } => {
+                let (dd, eps_f) =
+                    self.jc_increment(eps_p, above_onset, state.eta, rate_ratio, t_star);
+                (if state.eta < eta_c { 0.0 } else { dd }, eps_f)
+            }
+            DamageCriterion::CockcroftLatham { c } => {
+                let s1 = state.s1_ratio.max(0.0);
+                let dd = if above_onset > 0.0 {
+                    self.critical_damage * s1 * above_onset / c
+                } else {
+                    0.0
+                };
+                (dd, if s1 > 0.0 { c / s1 } else { f64::INFINITY })
+            }
+        }
+    }
+
+    fn jc_increment(
+        &self,
+        eps_p: f64,
+        above_onset: f64,
+        eta: f64,
+        rate_ratio: f64,
+        t_star: f64,
+    ) -> (f64, f64) {
+        (
+            self.damage_rate(eps_p, above_onset, eta, rate_ratio, t_star),
+            self.fracture_strain(eta, rate_ratio, t_star),
+        )
     }
 
     /// The `count` evenly spaced points of the declared triaxiality range, both endpoints
@@ -503,6 +627,29 @@ pub fn validate(name: &str, spec: &MaterialSpec) -> Result<(), MaterialError> {
         {
             return field_err("damage.min_fracture_strain", floor, "finite and > 0");
         }
+        match law.criterion {
+            DamageCriterion::CockcroftLatham { c } => {
+                if !(c > 0.0 && c.is_finite()) {
+                    return field_err(
+                        "damage.criterion.CockcroftLatham.c",
+                        c,
+                        "finite and > 0 (the uniaxial tensile fracture strain)",
+                    );
+                }
+                // D₁–D₅ and the triaxiality range are not used.
+                return Ok(());
+            }
+            DamageCriterion::TriaxialityCutoff { eta_c } => {
+                if !(eta_c.is_finite() && eta_c < hi) {
+                    return field_err(
+                        "damage.criterion.TriaxialityCutoff.eta_c",
+                        eta_c,
+                        "finite and below the upper end of triaxiality_range",
+                    );
+                }
+            }
+            DamageCriterion::JohnsonCook => {}
+        }
         let t_star = spec.homologous_temperature();
         let (eta, eps_f) = law
             .scan_points(TRIAXIALITY_SCAN_POINTS)
@@ -566,6 +713,25 @@ tests: eps_f <= 0.6 on [-1, 1], below the ~1.15 equivalent strain of one pass, s
 that stays in that range fails; the paper's canned result (max D < 0.16 at strain 1.31) would \
 need eps_f ~ 8, which this law reaches only at eta ~ -5.8 (it grows without bound in \
 compression and is not clamped there).";
+
+/// The uniaxial tensile fracture strain of pure magnesium at room temperature, the one datum
+/// of [`DamageCriterion::CockcroftLatham`]'s C for `pure_mg_cockcroft_latham`: ln(1 + 0.08),
+/// the true strain of the 8 % elongation of extruded 99.9 % Mg (see its source).
+pub const PURE_MG_TENSILE_FRACTURE_STRAIN: f64 = 0.076_961_041_136_128_4;
+
+const PURE_MG_CL_SOURCE: &str = "\
+Pure Mg with a normalised Cockcroft-Latham fracture criterion, the magnesium law of the three \
+ECAP scenes. Flow stress, rho, nu, Tr: paper Table 1 (A 45 MPa, B 110 MPa, n 0.16, C 0.059, \
+m 1.49, rho 1780 kg/m3, nu 0.35); Tm = 923 K (Mg; the paper's 933 K is aluminium's); E = 45 GPa \
+handbook (the paper gives no modulus). Damage: D = integral of <sigma_1>/sigma_eq d eps_p / C, \
+failure (invalid particle) at D = 1; no damage without a tensile principal stress. C is the \
+uniaxial tensile fracture strain (sigma_1 = sigma_eq in tension), from one handbook datum: \
+extruded 99.9 % magnesium at 20 C, elongation 5-8 % in 50 mm (ASM Handbook Vol. 2, \
+Properties and Selection: Nonferrous Alloys and Special-Purpose Materials, 1990, 'Pure \
+Metals: Magnesium'; as-cast 2-6 %). Taken: the upper value 8 %, as true strain \
+C = ln(1.08) = 0.0770, because an elongation averaged over a 50 mm gauge understates the \
+local strain at the neck where the crack starts. Not fitted to any of the paper's ECAP \
+outcomes. Damage onset 1e-6 (paper text).";
 
 const PURE_IRON_PAPER_SOURCE: &str = "\
 Paper Table 2 row 'industrial pure iron', every number as printed: rho 7830 kg/m3, nu 0.33, \
@@ -632,6 +798,7 @@ fn jc(a: f64, b: f64, n: f64, c: f64, m: f64, t_melt: f64) -> Plasticity {
 
 fn damage(d: [f64; 5], sign: TriaxialitySign, floor: Option<f64>) -> Option<DamageLaw> {
     Some(DamageLaw {
+        criterion: DamageCriterion::JohnsonCook,
         d1: d[0],
         d2: d[1],
         d3: d[2],
@@ -671,6 +838,23 @@ pub fn library() -> Vec<(&'static str, MaterialSpec)> {
                 poisson_ratio: 0.35,
                 plasticity: jc(45.0e6, 110.0e6, 0.16, 0.059, 1.49, 923.0),
                 damage: damage([-0.35, 0.6025, -0.4537, 0.012, 0.0], Standard, Some(0.03)),
+                temperature: 293.0,
+            },
+        ),
+        (
+            "pure_mg_cockcroft_latham",
+            MaterialSpec {
+                source: PURE_MG_CL_SOURCE.to_string(),
+                density: 1780.0,
+                youngs_modulus: 45.0e9,
+                poisson_ratio: 0.35,
+                plasticity: jc(45.0e6, 110.0e6, 0.16, 0.059, 1.49, 923.0),
+                damage: Some(DamageLaw {
+                    criterion: DamageCriterion::CockcroftLatham {
+                        c: PURE_MG_TENSILE_FRACTURE_STRAIN,
+                    },
+                    ..damage([0.0; 5], Standard, None).expect("a law")
+                }),
                 temperature: 293.0,
             },
         ),

@@ -752,11 +752,12 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         });
         // Where the body has a damage law: the triaxiality its plastic flow met, weighted by
         // the plastic increment, and the share of plastic strain taken in hydrostatic tension.
-        if let Some(&[sum, eta_sum, tensile]) = plastic.get(bi)
+        if let Some(&[sum, eta_sum, tensile, sigma1_tensile]) = plastic.get(bi)
             && sum > 0.0
         {
             entry["plastic_mean_triaxiality"] = json!(eta_sum / sum);
             entry["plastic_tensile_fraction"] = json!(tensile / sum);
+            entry["plastic_sigma1_tensile_fraction"] = json!(sigma1_tensile / sum);
         }
         if let Some(h) = hist.get(bi) {
             let total: f64 = h.iter().sum();
@@ -801,6 +802,26 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     let first_critical = damage_log
         .and_then(|l| l.first_critical.as_ref())
         .map(event_json);
+    // Cracks: the connected groups of invalid particles (src/cracks.rs).
+    let cracks = damage_log.map(|l| {
+        let names: Vec<String> = sim
+            .world
+            .resource::<Bodies>()
+            .0
+            .iter()
+            .map(|b| b.name.clone())
+            .collect();
+        crate::cracks::find_cracks(
+            &st.id,
+            &st.body,
+            &st.x,
+            &st.valid,
+            &l.events,
+            &names,
+            sim.world.get_resource::<setup::Die>().map(|d| &d.0),
+            sim.world.resource::<SimConfig>().dx,
+        )
+    });
     let was_interrupted = opts
         .interrupt
         .as_ref()
@@ -837,6 +858,7 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         "damage_coupling": sc.numerics.damage_coupling,
         "first_critical": first_critical,
         "isolated_invalid": damage_log.map(|l| l.isolated),
+        "cracks": cracks,
         "time_scale": sim.world.resource::<SimConfig>().time_scale,
         "max_ke_ie_ratio": max_ke_ie,
         "peak_punch_force_n_per_m": punch_idx.map(|_| peak_punch),

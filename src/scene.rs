@@ -222,6 +222,25 @@ fn one_u32() -> u32 {
     1
 }
 
+/// How the bodies of a scene meet (`numerics.body_interface`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum BodyInterface {
+    /// Separate bodies: SPH sums stay inside a body and bodies touch through the penalty
+    /// contact of [`crate::systems::body_contact`] (frictionless unless
+    /// `numerics.body_friction` > 0), free to slide and to separate. The paper states this
+    /// ("the contact between any two parts of the specimen, the can and die, is smooth
+    /// without friction").
+    #[default]
+    Contact,
+    /// One continuum: SPH sums run across bodies, each particle with its own material, as
+    /// a particle set of two types; the interface can neither slide nor open. The
+    /// continuity equation then takes its velocity-divergence form dρᵢ/dt = −ρᵢ ∇·vᵢ (the
+    /// mass form Σⱼ mⱼ vᵢⱼ·∇ᵢWᵢⱼ would count an iron neighbour's mass in a magnesium
+    /// particle's density); needs `density_diffusion` = 0 (it would diffuse the density
+    /// jump between two materials) and no `gradient_correction`.
+    Bonded,
+}
+
 /// How a damage law acts on the material (`numerics.damage_coupling`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DamageCoupling {
@@ -303,6 +322,16 @@ pub struct Numerics {
     /// δ-SPH density diffusion δ (Molteni & Colagrossi 2009; 0 switches it off, 0.1 is usual).
     #[serde(default)]
     pub density_diffusion: f64,
+    /// Stress state and plastic increment read by the damage laws, averaged over the
+    /// kernel: the smoothing length of the averaging kernel as a fraction s of h (its
+    /// support 2sh lies within the neighbour lists). 0 (default): each particle's own
+    /// stress, as the paper and the particle codes LAMMPS MACHDYN and SPHinXsys read it;
+    /// see [`crate::systems::damage_state`].
+    #[serde(default)]
+    pub damage_smoothing: f64,
+    /// How bodies meet: [`BodyInterface::Contact`] (default) or [`BodyInterface::Bonded`].
+    #[serde(default)]
+    pub body_interface: BodyInterface,
     /// How a damage law acts: [`DamageCoupling::Coupled`] (the paper's model, default) or
     /// [`DamageCoupling::Uncoupled`] (damage as an indicator only).
     #[serde(default)]
@@ -783,6 +812,29 @@ fn validate(
         1.0,
         true,
     )?;
+    c.range(
+        "numerics.damage_smoothing",
+        n.damage_smoothing,
+        0.0,
+        1.0,
+        true,
+    )?;
+    if n.body_interface == BodyInterface::Bonded {
+        if n.density_diffusion != 0.0 {
+            return Err(c.fail(
+                "numerics.density_diffusion",
+                &n.density_diffusion,
+                "0 with numerics.body_interface = Bonded (δ-SPH would diffuse the density jump between two materials)",
+            ));
+        }
+        if n.gradient_correction {
+            return Err(c.fail(
+                "numerics.gradient_correction",
+                &n.gradient_correction,
+                "false with numerics.body_interface = Bonded",
+            ));
+        }
+    }
     c.range("numerics.wall_penalty", n.wall_penalty, 0.0, 100.0, false)?;
     c.range("numerics.debris_damping", n.debris_damping, 0.0, 2.0, true)?;
     c.range("numerics.wall_friction", n.wall_friction, 0.0, 2.0, true)?;

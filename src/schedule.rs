@@ -172,6 +172,16 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         .map(|(name, _)| name.as_str())
         .collect();
     let coupled = sc.numerics.damage_coupling == crate::scene::DamageCoupling::Coupled;
+    if !damaged.is_empty() && sc.numerics.damage_smoothing > 0.0 {
+        v.push(PlannedSystem {
+            name: "damage_state",
+            set: SphSet::Damage,
+            reason: Some(format!(
+                "numerics.damage_smoothing = {}: the damage laws read the stress state averaged over the kernel",
+                sc.numerics.damage_smoothing
+            )),
+        });
+    }
     if !damaged.is_empty() {
         v.push(PlannedSystem {
             name: "damage",
@@ -215,7 +225,7 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
             }),
         });
     }
-    if sc.bodies.len() > 1 {
+    if sc.bodies.len() > 1 && sc.numerics.body_interface == crate::scene::BodyInterface::Contact {
         let names: Vec<&str> = sc.bodies.iter().map(|b| b.name.as_str()).collect();
         v.push(PlannedSystem {
             name: "body_contact",
@@ -356,7 +366,8 @@ pub fn add_planned(s: &mut Schedule, plan: &SchedulePlan, world: &mut World, pro
             "density" => add_one(s, density::density, set, pr),
             "strain_rate" => add_one(s, strain_rate::strain_rate, set, pr),
             "constitutive" => add_one(s, constitutive::constitutive, set, pr),
-            "damage" => add_one(s, damage::damage, set, pr),
+            "damage_state" => add_one(s, damage_state::damage_state, set, pr),
+            "damage" => add_one(s, damage::damage.after(damage_state::damage_state), set, pr),
             "momentum" => add_one(s, momentum::momentum, set, pr),
             "wall_contact" => add_one(s, wall_contact::wall_contact, set, pr),
             // Both contact systems add to `Acceleration`: order them.

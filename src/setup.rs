@@ -284,6 +284,8 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         dt_collapse_fraction: nm.dt_collapse_fraction,
         gradient_correction: nm.gradient_correction,
         density_diffusion: nm.density_diffusion,
+        damage_smoothing: nm.damage_smoothing * kernel.h,
+        bonded: nm.body_interface == crate::scene::BodyInterface::Bonded,
         damage_coupled: nm.damage_coupling == crate::scene::DamageCoupling::Coupled,
         debris: crate::schedule::plan(ls).has("repulsion"),
         debris_damping: nm.debris_damping,
@@ -303,6 +305,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
     world.insert_resource(SimError::default());
     world.init_resource::<crate::systems::momentum::MomentumRecords>();
     world.init_resource::<crate::systems::damage::DamageLog>();
+    world.init_resource::<crate::systems::damage_state::DamageState>();
     world.insert_resource(tracked);
     if let Some(g) = die {
         world.insert_resource(Die(g));

@@ -47,9 +47,10 @@
 //! [`TriaxialitySign::Paper`]: crate::materials::TriaxialitySign::Paper
 
 use crate::components::{Damage, Density, Kinematics, Material, Particle, Stress};
-use crate::materials::{DamageLaw, MaterialSpec};
+use crate::materials::{DamageLaw, MaterialSpec, StressState};
 use crate::particle_table;
 use crate::resources::{MaterialTable, NeighborList, SimClock, SimConfig};
+use crate::systems::damage_state::DamageState;
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -76,6 +77,60 @@ pub struct InvalidationEvent {
     pub eps_f: f64,
     /// Why it became invalid.
     pub cause: InvalidationCause,
+    /// It had a free surface within its kernel when it failed: the Shepard sum of its
+    /// same-body valid neighbours, Σⱼ Vⱼ Wᵢⱼ (itself included; ≈ 1 inside a body, ≈ ½ on a
+    /// flat surface), was below [`FREE_SURFACE_SHEPARD`], and no particle of another body and
+    /// no wall was within contact range (a body's face pressed on a can or a die wall is not
+    /// free).
+    pub at_free_surface: bool,
+}
+
+/// Shepard sum below which a failing particle is said to sit at a free surface
+/// ([`InvalidationEvent::at_free_surface`]).
+pub const FREE_SURFACE_SHEPARD: f64 = 0.8;
+
+/// The distance from row `i` to its nearest other particle, and whether it sits at a free
+/// surface ([`InvalidationEvent::at_free_surface`]); `was_valid(j)`: validity at the start of
+/// the step. Brute force over all particles: called only for the rows that fail.
+#[allow(clippy::too_many_arguments)]
+fn surroundings(
+    i: usize,
+    kin: &[Kinematics],
+    part: &[Particle],
+    den: &[Density],
+    was_valid: &(dyn Fn(usize) -> bool + Sync),
+    near_wall: bool,
+    kernel: crate::kernel::CubicSpline,
+    dx: f64,
+) -> (f64, bool) {
+    let xi = kin[i].x;
+    let support2 = kernel.support2();
+    let contact2 = (1.5 * dx) * (1.5 * dx);
+    let (nearest2, shepard, other2) = (0..kin.len())
+        .into_par_iter()
+        .filter(|&j| j != i)
+        .map(|j| {
+            let d2 = (kin[j].x - xi).length_squared();
+            let same = part[j].body == part[i].body;
+            let w = if same && was_valid(j) && d2 < support2 {
+                part[j].mass / den[j].rho * kernel.w(d2.sqrt())
+            } else {
+                0.0
+            };
+            let other = if same || !was_valid(j) {
+                f64::INFINITY
+            } else {
+                d2
+            };
+            (d2, w, other)
+        })
+        .reduce(
+            || (f64::INFINITY, 0.0, f64::INFINITY),
+            |a, b| (a.0.min(b.0), a.1 + b.1, a.2.min(b.2)),
+        );
+    let shepard = shepard + part[i].mass / den[i].rho * kernel.w(0.0);
+    let free = shepard < FREE_SURFACE_SHEPARD && other2 > contact2 && !near_wall;
+    (nearest2.sqrt(), free)
 }
 
 /// Why a particle became invalid.
@@ -115,9 +170,11 @@ pub struct DamageLog {
     pub eta_seen: Option<(f64, f64)>,
     /// Per body (index = [`Particle::body`]): the plastic strain that accumulated damage,
     /// Σ Δε_p; the same weighted by its triaxiality, Σ η Δε_p; and the part taken at η > 0
-    /// (hydrostatic tension). `summary.json` reports the Δε_p-weighted mean η and the tensile
-    /// fraction per body: they say how much the confinement (a can, the die) protected it.
-    pub plastic_by_body: Vec<[f64; 3]>,
+    /// (hydrostatic tension); and the part taken with a tensile largest principal stress
+    /// (σ₁ > 0, what the Cockcroft–Latham criterion integrates). `summary.json` reports the
+    /// Δε_p-weighted mean η and the two tensile fractions per body: they say how much the
+    /// confinement (a can, the die) protected it.
+    pub plastic_by_body: Vec<[f64; 4]>,
     /// Per body: the plastic strain that accumulated damage, Σ Δε_p, binned by the η it was
     /// taken at, bins bounded by [`TRIAXIALITY_BIN_EDGES`] (first bin below the first edge,
     /// last bin above the last).
@@ -176,9 +233,10 @@ pub fn triaxiality(p: f64, seq: f64, shear: f64) -> f64 {
     }
 }
 
-/// Damage increment (12) for one return-mapping increment `dep` that ended at `eps_p`, at
-/// fixed η, rate ratio and T*: D_c/(ε_f − ε_d) times the part of the increment above ε_d.
-/// Returns (ΔD, ε_f); ΔD is +∞ where the law gives ε_f ≤ ε_d.
+/// Damage increment (12) of the Johnson-Cook criterion for one return-mapping increment
+/// `dep` that ended at `eps_p`, at fixed η, rate ratio and T*: D_c/(ε_f − ε_d) times the part
+/// of the increment above ε_d. Returns (ΔD, ε_f); ΔD is +∞ where the law gives ε_f ≤ ε_d.
+/// (Other criteria: [`DamageLaw::increment`].)
 #[inline(always)]
 pub fn damage_increment(
     law: &DamageLaw,
@@ -210,7 +268,7 @@ struct Pass {
     outside: u64,
     eta: Option<(f64, f64)>,
     /// Σ Δε_p, Σ η Δε_p, Σ_{η>0} Δε_p per body.
-    by_body: Vec<[f64; 3]>,
+    by_body: Vec<[f64; 4]>,
     /// Σ Δε_p per triaxiality bin per body.
     hist: Vec<[f64; TRIAXIALITY_BINS]>,
 }
@@ -224,10 +282,10 @@ impl Pass {
             (a, b) => a.or(b),
         };
         if self.by_body.len() < o.by_body.len() {
-            self.by_body.resize(o.by_body.len(), [0.0; 3]);
+            self.by_body.resize(o.by_body.len(), [0.0; 4]);
         }
         for (a, b) in self.by_body.iter_mut().zip(&o.by_body) {
-            for k in 0..3 {
+            for k in 0..4 {
                 a[k] += b[k];
             }
         }
@@ -272,6 +330,7 @@ pub fn damage(
         &Stress,
         &mut Damage,
     )>,
+    averaged: Option<Res<DamageState>>,
     mats: Res<MaterialTable>,
     clock: Res<SimClock>,
     mut nl: ResMut<NeighborList>,
@@ -289,25 +348,38 @@ pub fn damage(
     // that the log's sums have the same bits on any number of threads (a rayon fold adds
     // where the scheduler splits).
     const CHUNK: usize = 1024;
+    // With `numerics.damage_smoothing` the law reads the kernel-averaged stress state and
+    // plastic increment of `damage_state` (systems/damage_state.rs), else the particle's own.
+    let averaged = averaged
+        .as_deref()
+        .filter(|a| cfg.damage_smoothing > 0.0 && a.rows.len() == dmg.len());
     let one = |acc: &mut Pass, i: usize, d: &mut Damage| {
         let s = &st[i];
-        if !d.valid || s.dep <= 0.0 {
+        let (state, eps_p, dep) = if let Some(avg) = averaged {
+            let a = &avg.rows[i];
+            let seq = crate::systems::constitutive::von_mises(&a.tau);
+            (
+                StressState::of(a.p, &a.tau, seq, mat[i].shear),
+                a.eps_p,
+                a.dep,
+            )
+        } else {
+            (
+                StressState::of(den[i].p, &s.tau, s.seq, mat[i].shear),
+                s.eps_p,
+                s.dep,
+            )
+        };
+        if !d.valid || dep <= 0.0 {
             return;
         }
         let spec = &mats.entries[mat[i].id as usize].1;
         let Some(law) = spec.damage.as_ref() else {
             return;
         };
-        let eta = triaxiality(den[i].p, s.seq, mat[i].shear);
+        let eta = state.eta;
         let ratio = s.eps_rate / ref_rate(spec);
-        let (dd, eps_f) = damage_increment(
-            law,
-            s.eps_p,
-            s.dep,
-            eta,
-            ratio,
-            spec.homologous_temperature(),
-        );
+        let (dd, eps_f) = law.increment(eps_p, dep, state, ratio, spec.homologous_temperature());
         let (lo, hi) = law.triaxiality_range;
         acc.outside += u64::from(eta < lo || eta > hi);
         acc.eta = Some(
@@ -316,18 +388,21 @@ pub fn damage(
         );
         let b = part[i].body as usize;
         if acc.by_body.len() <= b {
-            acc.by_body.resize(b + 1, [0.0; 3]);
+            acc.by_body.resize(b + 1, [0.0; 4]);
         }
         let sums = &mut acc.by_body[b];
-        sums[0] += s.dep;
-        sums[1] += eta * s.dep;
+        sums[0] += dep;
+        sums[1] += eta * dep;
         if eta > 0.0 {
-            sums[2] += s.dep;
+            sums[2] += dep;
+        }
+        if state.s1_ratio > 0.0 {
+            sums[3] += dep;
         }
         if acc.hist.len() <= b {
             acc.hist.resize(b + 1, [0.0; TRIAXIALITY_BINS]);
         }
-        acc.hist[b][eta_bin(eta)] += s.dep;
+        acc.hist[b][eta_bin(eta)] += dep;
         let before = d.d;
         if !coupled {
             // Where the written law gives ε_f ≤ ε_d (ΔD = +∞) the criterion is met at
@@ -364,10 +439,10 @@ pub fn damage(
 
     log.outside_range += pass.outside;
     if log.plastic_by_body.len() < pass.by_body.len() {
-        log.plastic_by_body.resize(pass.by_body.len(), [0.0; 3]);
+        log.plastic_by_body.resize(pass.by_body.len(), [0.0; 4]);
     }
     for (a, b) in log.plastic_by_body.iter_mut().zip(&pass.by_body) {
-        for k in 0..3 {
+        for k in 0..4 {
             a[k] += b[k];
         }
     }
@@ -379,24 +454,31 @@ pub fn damage(
         );
     }
     let mut failed = pass.failed;
-    let event =
-        |&(i, eta, eps_f, cause): &(usize, f64, f64, InvalidationCause)| InvalidationEvent {
-            particle: part[i].id,
-            body: part[i].body,
-            step: clock.step,
-            time: clock.t,
-            x: kin[i].x,
-            eta,
-            eps_p: st[i].eps_p,
-            eps_f,
-            cause,
-        };
+    let event = |&(i, eta, eps_f, cause): &(usize, f64, f64, InvalidationCause),
+                 at_free_surface: bool| InvalidationEvent {
+        particle: part[i].id,
+        body: part[i].body,
+        step: clock.step,
+        time: clock.t,
+        x: kin[i].x,
+        eta,
+        eps_p: st[i].eps_p,
+        eps_f,
+        cause,
+        at_free_surface,
+    };
+    let near_wall = |i: usize| nl.near_wall.get(i).copied().unwrap_or(false);
     if !coupled {
         // Indicator only: keep the first particle to reach D_c (lowest id within the step),
         // invalidate nothing, and leave isolated fragments alone as a scene without damage
         // does (there is no repulsion system to push them).
-        if log.first_critical.is_none() {
-            log.first_critical = failed.iter().min_by_key(|f| part[f.0].id).map(event);
+        if log.first_critical.is_none()
+            && let Some(f) = failed.iter().min_by_key(|f| part[f.0].id)
+        {
+            let valid = |j: usize| dmg[j].valid;
+            let (_, free) =
+                surroundings(f.0, kin, part, den, &valid, near_wall(f.0), cfg.kernel, dx);
+            log.first_critical = Some(event(f, free));
         }
         return;
     }
@@ -450,18 +532,20 @@ pub fn damage(
     // the repulsion of the new debris starts unloaded (a spring born compressed at 0.7 dx in a
     // disordered shear band kicks its neighbours by ~10² m/s per step). Brute force over all
     // particles: only rows that failed in this step, few.
+    let mut failing = vec![false; dmg.len()];
+    for f in &failed {
+        failing[f.0] = true;
+    }
+    let mut surface = Vec::with_capacity(failed.len());
     for &(i, _, _, _) in &failed {
-        let xi = kin[i].x;
-        let nearest = (0..kin.len())
-            .into_par_iter()
-            .filter(|&j| j != i)
-            .map(|j| (kin[j].x - xi).length_squared())
-            .reduce(|| f64::INFINITY, f64::min)
-            .sqrt();
+        let valid = |j: usize| dmg[j].valid || failing[j];
+        let (nearest, free) = surroundings(i, kin, part, den, &valid, near_wall(i), cfg.kernel, dx);
+        surface.push(free);
         dmg[i].debris_r0 = nearest.min(dx);
     }
     let start = log.events.len();
-    log.events.extend(failed.iter().map(event));
+    log.events
+        .extend(failed.iter().zip(&surface).map(|(f, &s)| event(f, s)));
     log.events[start..].sort_by_key(|e| e.particle);
     // The pair passes drop the new invalid particles from the next sums by themselves
     // (their NaN position in `PairRec`, systems/neighbors.rs; salva #28); the repulsion

@@ -4,6 +4,7 @@ pub mod body_contact;
 pub mod boundaries;
 pub mod constitutive;
 pub mod damage;
+pub mod damage_state;
 pub mod density;
 pub mod diagnostics;
 pub mod integrate;

@@ -448,6 +448,8 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         gradient_correction: false,
         debris_damping: 0.0,
         density_diffusion: 0.0,
+        damage_smoothing: 0.0,
+        bonded: false,
         damage_coupled,
         debris: damage_coupled,
         dt_collapse_fraction: 1e-3,
@@ -932,4 +934,129 @@ fn frames_hold_the_debris_contact_distance() {
         }
     }
     assert!(invalid > 0, "no particle failed");
+}
+
+/// The stress state of a damage criterion against closed forms: uniaxial tension (η = 1/3,
+/// σ₁ = σ_eq), pure shear (η = 0, σ₁/σ_eq = 1/√3), the frictionless ECAP shear plane of
+/// slip-line theory (P = k, τ_xy = k: η = −1/√3 and σ₁ = 0) and plane-strain compression
+/// under a back pressure (σ₁ < 0).
+#[test]
+fn stress_state_closed_forms() {
+    use ecap_ecs::materials::StressState;
+    use ecap_ecs::systems::constitutive::von_mises;
+    let g = 17e9;
+    let s = 100e6;
+    let state = |p: f64, tau: [f64; 4]| StressState::of(p, &tau, von_mises(&tau), g);
+    let t = state(-s / 3.0, [2.0 * s / 3.0, -s / 3.0, -s / 3.0, 0.0]);
+    assert!(
+        (t.eta - 1.0 / 3.0).abs() < 1e-12 && (t.s1_ratio - 1.0).abs() < 1e-12,
+        "{t:?}"
+    );
+    let k = s / 3f64.sqrt();
+    let sh = state(0.0, [0.0, 0.0, 0.0, k]);
+    assert!(sh.eta.abs() < 1e-12 && (sh.s1_ratio - 1.0 / 3f64.sqrt()).abs() < 1e-12);
+    let sp = state(k, [0.0, 0.0, 0.0, k]);
+    assert!(
+        (sp.eta + 1.0 / 3f64.sqrt()).abs() < 1e-12 && sp.s1_ratio.abs() < 1e-12,
+        "{sp:?}"
+    );
+    let bp = state(2.0 * k, [0.0, 0.0, 0.0, k]);
+    assert!(bp.s1_ratio < -0.5, "{bp:?}");
+    // No deviatoric stress: no state.
+    assert_eq!(state(50e6, [0.0; 4]), StressState::default());
+}
+
+/// The normalised Cockcroft–Latham and the cut-off criteria on single points, through the
+/// damage system: at a constant state D = ⟨σ₁/σ_eq⟩(ε_p − ε_d)/C, so a particle fails when
+/// ε_p reaches ε_d + C/(σ₁/σ_eq), to one increment; with σ₁ ≤ 0 it never gains damage. The
+/// cut-off law gains none below η_c and follows (12)–(13) above it.
+#[test]
+fn cockcroft_latham_and_cutoff_single_points() {
+    use ecap_ecs::materials::{DamageCriterion, PURE_MG_TENSILE_FRACTURE_STRAIN};
+    let cl = lookup("pure_mg_cockcroft_latham").unwrap();
+    let c = PURE_MG_TENSILE_FRACTURE_STRAIN;
+    assert_eq!(
+        cl.damage.as_ref().unwrap().criterion,
+        DamageCriterion::CockcroftLatham { c }
+    );
+    let mut cut = lookup("pure_mg_calibrated").unwrap();
+    cut.damage.as_mut().unwrap().criterion =
+        DamageCriterion::TriaxialityCutoff { eta_c: -1.0 / 3.0 };
+    let mut world = damage_world(
+        vec![
+            ("cl".to_string(), cl.clone()),
+            ("cut".to_string(), cut.clone()),
+        ],
+        true,
+    );
+    let s = 100e6;
+    let k = s / 3f64.sqrt();
+    // (material, P, τ, expected failure strain or None)
+    let onset = cl.damage.as_ref().unwrap().onset_strain;
+    let cases: [(u16, f64, [f64; 4], Option<f64>); 6] = [
+        // uniaxial tension: σ₁/σ_eq = 1
+        (
+            0,
+            -s / 3.0,
+            [2.0 * s / 3.0, -s / 3.0, -s / 3.0, 0.0],
+            Some(onset + c),
+        ),
+        // pure shear: σ₁/σ_eq = 1/√3
+        (0, 0.0, [0.0, 0.0, 0.0, k], Some(onset + c * 3f64.sqrt())),
+        // the ECAP shear plane (σ₁ = 0) and compression: never
+        (0, k, [0.0, 0.0, 0.0, k], None),
+        (0, 2.0 * k, [0.0, 0.0, 0.0, k], None),
+        // cut-off law: η = −0.577 < −1/3, never; η = 0: ε_f of (13)
+        (1, k, [0.0, 0.0, 0.0, k], None),
+        (
+            1,
+            0.0,
+            [0.0, 0.0, 0.0, k],
+            Some(eps_f_by_hand(&cut, 0.0, 1.0)),
+        ),
+    ];
+    for (i, (m, p, tau, _)) in cases.iter().enumerate() {
+        let spec = if *m == 0 { &cl } else { &cut };
+        let mut b = bundle(i as u32, *m, spec, DVec2::new(i as f64, 0.0), DVec2::ZERO);
+        b.density.p = *p;
+        b.stress.tau = *tau;
+        b.stress.seq = ecap_ecs::systems::constitutive::von_mises(tau);
+        b.stress.eps_rate = 1.0;
+        world.spawn(b);
+    }
+    let mut sched = Schedule::default();
+    sched.add_systems(damage);
+    let dep = 1e-4;
+    let mut failed_at = vec![None; cases.len()];
+    let mut q = world.query::<(&Particle, &mut Stress, &Damage)>();
+    for step in 0..20_000u64 {
+        world.resource_mut::<SimClock>().step = step;
+        for (_, mut st, d) in q.iter_mut(&mut world) {
+            st.dep = if d.valid { dep } else { 0.0 };
+            st.eps_p += st.dep;
+        }
+        sched.run(&mut world);
+        for (p, st, d) in q.iter(&world) {
+            let i = p.id as usize;
+            if failed_at[i].is_none() && !d.valid {
+                failed_at[i] = Some(st.eps_p);
+            }
+            if cases[i].3.is_none() {
+                assert_eq!(
+                    d.d, 0.0,
+                    "case {i} gained damage without tension / below η_c"
+                );
+            }
+        }
+    }
+    for (i, case) in cases.iter().enumerate() {
+        match (case.3, failed_at[i]) {
+            (Some(ef), Some(at)) => assert!(
+                at >= ef - 1e-9 && at < ef + dep + 1e-9,
+                "case {i}: failed at ε_p = {at}, expected {ef}"
+            ),
+            (None, None) => {}
+            (e, a) => panic!("case {i}: expected failure at {e:?}, got {a:?}"),
+        }
+    }
 }
