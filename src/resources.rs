@@ -42,9 +42,6 @@ pub struct SimConfig {
     pub debris_damping: f64,
     /// δ-SPH density diffusion coefficient δ (0: off).
     pub density_diffusion: f64,
-    /// Bodies are bonded (`numerics.body_interface` = `Bonded`): SPH sums run across bodies
-    /// and the continuity equation takes its velocity-divergence form.
-    pub bonded: bool,
     /// Smoothing length of the damage laws' averaged stress state, m (0: each particle's
     /// own; `numerics.damage_smoothing` × h).
     pub damage_smoothing: f64,

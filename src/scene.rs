@@ -233,11 +233,9 @@ pub enum BodyInterface {
     #[default]
     Contact,
     /// One continuum: SPH sums run across bodies, each particle with its own material, as
-    /// a particle set of two types; the interface can neither slide nor open. The
-    /// continuity equation then takes its velocity-divergence form dρᵢ/dt = −ρᵢ ∇·vᵢ (the
-    /// mass form Σⱼ mⱼ vᵢⱼ·∇ᵢWᵢⱼ would count an iron neighbour's mass in a magnesium
-    /// particle's density); needs `density_diffusion` = 0 (it would diffuse the density
-    /// jump between two materials) and no `gradient_correction`.
+    /// a particle set of two types; the interface can neither slide nor open (see
+    /// [`crate::systems::bonded`] for the forms the pairs across it take). Not with
+    /// `gradient_correction`.
     Bonded,
 }
 
@@ -820,13 +818,6 @@ fn validate(
         true,
     )?;
     if n.body_interface == BodyInterface::Bonded {
-        if n.density_diffusion != 0.0 {
-            return Err(c.fail(
-                "numerics.density_diffusion",
-                &n.density_diffusion,
-                "0 with numerics.body_interface = Bonded (δ-SPH would diffuse the density jump between two materials)",
-            ));
-        }
         if n.gradient_correction {
             return Err(c.fail(
                 "numerics.gradient_correction",

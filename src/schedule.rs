@@ -159,6 +159,18 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
             ),
         });
     }
+    let bonded = sc.bodies.len() > 1
+        && sc.numerics.body_interface == crate::scene::BodyInterface::Bonded;
+    if bonded {
+        let names: Vec<&str> = sc.bodies.iter().map(|b| b.name.as_str()).collect();
+        v.push(PlannedSystem {
+            name: "bonded_rates",
+            set: SphSet::StrainRate,
+            reason: Some(format!(
+                "numerics.body_interface = Bonded: bodies {names:?} are one continuum (velocity gradient and continuity across them)"
+            )),
+        });
+    }
     v.push(core("constitutive", SphSet::Constitutive));
     v.push(core("momentum", SphSet::Momentum));
     // Damage and the repulsion of failed particles only where some body's material has a
@@ -225,7 +237,13 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
             }),
         });
     }
-    if sc.bodies.len() > 1 && sc.numerics.body_interface == crate::scene::BodyInterface::Contact {
+    if bonded {
+        v.push(PlannedSystem {
+            name: "bonded_forces",
+            set: SphSet::Contact,
+            reason: Some("numerics.body_interface = Bonded: momentum and energy across the bodies".into()),
+        });
+    } else if sc.bodies.len() > 1 {
         let names: Vec<&str> = sc.bodies.iter().map(|b| b.name.as_str()).collect();
         v.push(PlannedSystem {
             name: "body_contact",
@@ -378,6 +396,18 @@ pub fn add_planned(s: &mut Schedule, plan: &SchedulePlan, world: &mut World, pro
                 pr,
             ),
             "repulsion" => add_one(s, repulsion::repulsion, set, pr),
+            "bonded_rates" => add_one(
+                s,
+                bonded::bonded_rates.after(strain_rate::strain_rate),
+                set,
+                pr,
+            ),
+            "bonded_forces" => add_one(
+                s,
+                bonded::bonded_forces.after(wall_contact::wall_contact),
+                set,
+                pr,
+            ),
             "integrate" => add_one(s, integrate::integrate, set, pr),
             "wall_guard" => add_one(
                 s,

@@ -285,7 +285,6 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         gradient_correction: nm.gradient_correction,
         density_diffusion: nm.density_diffusion,
         damage_smoothing: nm.damage_smoothing * kernel.h,
-        bonded: nm.body_interface == crate::scene::BodyInterface::Bonded,
         damage_coupled: nm.damage_coupling == crate::scene::DamageCoupling::Coupled,
         debris: crate::schedule::plan(ls).has("repulsion"),
         debris_damping: nm.debris_damping,

@@ -68,7 +68,6 @@ pub fn density(
     let den = den.bypass_change_detection();
     let sr = sr.bypass_change_detection();
     let fuse = !cfg.gradient_correction;
-    let bonded = cfg.bonded && fuse;
     let dt = clock.dt_prev;
     let delta = cfg.density_diffusion;
     let k = cfg.kernel;
@@ -106,10 +105,7 @@ pub fn density(
             s.d = [t[2], t[5], 0.5 * (t[3] + t[4])];
             s.w = 0.5 * (t[3] - t[4]);
         }
-        // Bonded bodies: dρᵢ/dt = −ρᵢ ∇·vᵢ from the fused velocity gradient (the mass form
-        // would count another material's masses; see `BodyInterface::Bonded`).
-        let continuity = if bonded { -d.rho * (t[2] + t[5]) } else { t[0] };
-        let sum = continuity + delta * h * m.c0 * t[1];
+        let sum = t[0] + delta * h * m.c0 * t[1];
         d.drho = sum;
         d.rho += dt * sum;
         d.p = m.c0 * m.c0 * (d.rho - m.rho0);

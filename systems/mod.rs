@@ -1,6 +1,7 @@
 //! The physics systems, one per file, in pipeline order (see [`crate::schedule::SphSet`]).
 
 pub mod body_contact;
+pub mod bonded;
 pub mod boundaries;
 pub mod constitutive;
 pub mod damage;

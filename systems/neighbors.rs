@@ -289,7 +289,6 @@ pub fn neighbors(
             dmg,
             &snap.x,
             [radius, debris_radius, contact_radius, wall_radius],
-            cfg.bonded,
         );
     }
     // Positions have moved since the kernel values were stored.
@@ -321,11 +320,7 @@ fn rebuild(
     dmg: &[Damage],
     bx: &[DVec2],
     [radius, debris_radius, contact_radius, wall_radius]: [f64; 4],
-    bonded: bool,
 ) {
-    // The SPH group of a body: its own index, or one group for all bonded bodies (SPH sums
-    // across them, no contact between them).
-    let group = |b: u16| if bonded { 0 } else { b };
     let n = kin.len();
     let x: Vec<DVec2> = kin.iter().map(|k| k.x).collect();
     let (lo, hi) = bounds(&x, bx);
@@ -354,7 +349,7 @@ fn rebuild(
             Slot {
                 x: x[j],
                 j: j as u32,
-                body: group(part[j].body),
+                body: part[j].body,
                 valid: dmg[j].valid,
             }
         })
@@ -384,7 +379,7 @@ fn rebuild(
             let mut k = [0u32; 4];
             let mut reach = i as u32;
             let mut near = false;
-            let bi = group(part[i].body);
+            let bi = part[i].body;
             if dmg[i].valid {
                 grid.for_near_slots(x[i], |s| {
                     let cand = &slots[s];

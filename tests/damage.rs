@@ -449,7 +449,6 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         debris_damping: 0.0,
         density_diffusion: 0.0,
         damage_smoothing: 0.0,
-        bonded: false,
         damage_coupled,
         debris: damage_coupled,
         dt_collapse_fraction: 1e-3,
