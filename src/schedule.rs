@@ -159,8 +159,8 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
             ),
         });
     }
-    let bonded = sc.bodies.len() > 1
-        && sc.numerics.body_interface == crate::scene::BodyInterface::Bonded;
+    let bonded =
+        sc.bodies.len() > 1 && sc.numerics.body_interface == crate::scene::BodyInterface::Bonded;
     if bonded {
         let names: Vec<&str> = sc.bodies.iter().map(|b| b.name.as_str()).collect();
         v.push(PlannedSystem {
@@ -241,7 +241,9 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         v.push(PlannedSystem {
             name: "bonded_forces",
             set: SphSet::Contact,
-            reason: Some("numerics.body_interface = Bonded: momentum and energy across the bodies".into()),
+            reason: Some(
+                "numerics.body_interface = Bonded: momentum and energy across the bodies".into(),
+            ),
         });
     } else if sc.bodies.len() > 1 {
         let names: Vec<&str> = sc.bodies.iter().map(|b| b.name.as_str()).collect();

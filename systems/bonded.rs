@@ -26,7 +26,7 @@
 //! scheduled (a bonded interface neither slides nor opens).
 
 use crate::components::{
-    Acceleration, Damage, Density, Energy, Kinematics, Material, Particle, Stress, StrainRate,
+    Acceleration, Damage, Density, Energy, Kinematics, Material, Particle, StrainRate, Stress,
 };
 use crate::particle_table;
 use crate::resources::{NeighborList, SimClock, SimConfig};

@@ -58,7 +58,10 @@ fn pull(interface: &str, time: f64) -> (f64, f64, f64) {
         .map(|i| st.x[i].x)
         .fold(f64::NEG_INFINITY, f64::max);
     let right: Vec<usize> = (0..st.id.len()).filter(|&i| st.body[i] == 1).collect();
-    let right_min = right.iter().map(|&i| st.x[i].x).fold(f64::INFINITY, f64::min);
+    let right_min = right
+        .iter()
+        .map(|&i| st.x[i].x)
+        .fold(f64::INFINITY, f64::min);
     let vx = right.iter().map(|&i| st.v[i].x).sum::<f64>() / right.len() as f64;
     (right_min - left_max, vx, worst)
 }

@@ -1059,3 +1059,79 @@ fn cockcroft_latham_and_cutoff_single_points() {
         }
     }
 }
+
+/// The kernel-averaged stress state of `damage_state` (numerics.damage_smoothing): a uniform
+/// pressure and deviator come back exactly (Shepard normalisation, at the free surface too),
+/// a particle-scale checkerboard of pressure (±50 MPa on alternate lattice sites) is reduced
+/// at least fivefold inside the body, and a linear field is reproduced away from the surface.
+#[test]
+fn damage_state_averages_at_the_kernel_scale() {
+    use ecap_ecs::systems::damage_state::{DamageState, damage_state};
+    let dx = 0.25e-3;
+    let text = format!(
+        r#"Scene(
+    name: "avg",
+    materials: {{ "mg": Library("pure_mg_cockcroft_latham") }},
+    bodies: [ BodySpec(name: "b", material: "mg",
+                       shape: Rectangle(min: (0.0, 0.0), max: (0.005, 0.005))) ],
+    numerics: Numerics(dx: {dx}, damage_smoothing: 1.0),
+    run: RunSpec(end_time: 1.0),
+)"#
+    );
+    let ls = scene::load_str(&text, "avg", &[]).unwrap();
+    let mut sim = Simulation::new(ls);
+    assert!(sim.plan.has("damage_state"), "{}", sim.plan.describe());
+    sim.step().unwrap();
+    let mut sched = Schedule::default();
+    sched.add_systems(damage_state);
+    let set = |sim: &mut Simulation, f: &dyn Fn(DVec2) -> (f64, [f64; 4])| {
+        let mut q = sim
+            .world
+            .query::<(&Kinematics, &mut Density, &mut Stress)>();
+        for (k, mut d, mut s) in q.iter_mut(&mut sim.world) {
+            let (p, tau) = f(k.x);
+            d.p = p;
+            s.tau = tau;
+        }
+    };
+    let read = |sim: &mut Simulation| -> Vec<(DVec2, f64, [f64; 4])> {
+        let rows = sim.world.resource::<DamageState>().rows.clone();
+        let mut q = sim.world.query::<&Kinematics>();
+        q.iter(&sim.world)
+            .zip(rows)
+            .map(|(k, a)| (k.x, a.p, a.tau))
+            .collect()
+    };
+    let tau0 = [20e6, -10e6, -10e6, 5e6];
+    set(&mut sim, &|_| (100e6, tau0));
+    sched.run(&mut sim.world);
+    for (x, p, tau) in read(&mut sim) {
+        assert!((p - 100e6).abs() < 1e-6, "{x}: {p}");
+        for c in 0..4 {
+            assert!((tau[c] - tau0[c]).abs() < 1e-6);
+        }
+    }
+    // Checkerboard on the lattice sites (i + j even / odd).
+    let site = |x: DVec2| ((x.x / dx).floor() as i64 + (x.y / dx).floor() as i64).rem_euclid(2);
+    set(&mut sim, &|x| {
+        (100e6 + if site(x) == 0 { 50e6 } else { -50e6 }, tau0)
+    });
+    sched.run(&mut sim.world);
+    let inner = |x: DVec2| x.min_element() > 3.0 * dx && x.max_element() < 0.005 - 3.0 * dx;
+    let worst = read(&mut sim)
+        .into_iter()
+        .filter(|r| inner(r.0))
+        .map(|r| (r.1 - 100e6).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "checkerboard ±50 MPa -> largest deviation inside {:.2} MPa",
+        worst / 1e6
+    );
+    assert!(worst < 10e6, "{worst}");
+    // A linear field is reproduced inside the body.
+    set(&mut sim, &|x| (1e10 * x.x, tau0));
+    sched.run(&mut sim.world);
+    for (x, p, _) in read(&mut sim).into_iter().filter(|r| inner(r.0)) {
+        assert!((p - 1e10 * x.x).abs() < 1e-6 * 1e10 * 0.005, "{x}: {p}");
+    }
+}
