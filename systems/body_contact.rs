@@ -1,6 +1,6 @@
 //! Frictionless penalty contact between particles of different deformable bodies (specimen ↔
-//! can, block ↔ block; physics.md §1 and §2.1: SPH sums stay inside a body, pairs across bodies
-//! go to contact). The force is the linear penalty used for the walls (see
+//! can, block ↔ block; docs/physics.md §1, §2.1 and §2.6: SPH sums stay inside a body, pairs
+//! across bodies go to contact). The force is the linear penalty used for the walls (see
 //! [`crate::systems::wall_contact`] for why not the Lennard-Jones core of eq. (19)): for a pair
 //! i, j of different bodies,
 //!
@@ -20,16 +20,17 @@
 //!   normal, so a particle near a corner does not tilt the normal of a flat face.
 //!   The gap is the distance of centres r, so bodies laid out one spacing apart feel nothing
 //!   whatever their normals (a gap measured along a tilted normal, with a tangential hat
-//!   weight as for the walls, gave particles near the core's corners a start-up kick of
+//!   weight as for the walls, gives particles near the core's corners a start-up kick of
 //!   ~10¹⁰ m/s² in the canned scenes); the normal only sets the direction, so the force has no
 //!   tangential part. Where neither side has a normal, the line of centres is used.
 //!
 //! Why the smoothing normal (measured in `tests/contact.rs`, a steel block pressed at 0.8 MPa
 //! and sliding 4 dx at 10 m/s on another): along the bare line of centres a particle sees one
 //! partner at distance d when aligned and two at √(d² + dx²/4) when offset by dx/2, so the face
-//! is a row of bumps; the slider rattled over them, lost 11 % of its tangential velocity and hit
-//! an effective friction coefficient (tangential impulse / normal impulse) of 0.27. With the
-//! normal above (measured with the Lennard-Jones form): 0.25 % and |μ_eff| ≈ 6×10⁻³.
+//! is a row of bumps; the slider rattles over them, loses 11 % of its tangential velocity and
+//! hits an effective friction coefficient (tangential impulse / normal impulse) of 0.27. With
+//! the normal above it keeps its speed within 1 % and |μ_eff| < 0.02
+//! (`pressed_block_slides_without_friction`).
 //!
 //! By default only the normal, repulsive part exists: no tangential force (frictionless, as
 //! the paper's §2.2 states for every contact) and no attraction (the force is cut at d = r₀, so
@@ -50,7 +51,7 @@
 //! up to N partners at most halves its own. It is antisymmetric bit for bit like the normal
 //! part (v_t and ê change sign together), so momentum stays conserved to round-off. The heat
 //! it makes is not added to any particle's internal energy. With µ = 0 the frictionless loop
-//! runs, to the bit as before.
+//! runs: the same bits as a scene without the option.
 //!
 //! References: J.J. Monaghan, J. Comput. Phys. 110 (1994) 399 (repulsive boundary force);
 //! the paper's eq. (19) and §2.2 ("penalty function method", frictionless contact);
@@ -188,11 +189,9 @@ pub fn body_contact(
         0.0
     };
     // Only the particles with a contact candidate within r₀ plus the skin at the last list
-    // build take part: no other row can have one within r₀ now (the build's skin bound).
-    // **Decision (speed)**: before, every row with a candidate within the list radius
-    // (2,014 rows and 16,206 candidates in fe_can's frame at t = 1.22 ms) was tested each
-    // step; within r₀ + skin there are 596 rows (8,420 candidates), of which 460 have one
-    // within r₀. The same rows find a neighbour within r₀, so the results are the same.
+    // build take part: no other row can have one within r₀ now (the build's skin bound), so
+    // the same rows find a neighbour within r₀ as a test of every row would
+    // (see `docs/decisions/0009-contact-on-the-rows-that-can-act.md`).
     let rows = &nl.contact_rows;
     let ContactScratch {
         normals,
@@ -228,9 +227,7 @@ pub fn body_contact(
         })
         .collect_into_vec(found);
     // Only a row with a candidate within r₀ can feel a force (the pair force is zero
-    // beyond r₀), so the force loop runs over those rows alone: `from_frame`, 2 threads,
-    // 1,500 steps, in turn: 0.061–0.081 → 0.045–0.063 ms per step from fe_can's state at
-    // t = 2.2 ms, 0.120–0.138 → 0.100–0.132 ms from the start; the same bits.
+    // beyond r₀), so the force loop runs over those rows alone.
     close_rows.clear();
     for (&i, &(n, close)) in rows.iter().zip(found.iter()) {
         normals[i as usize] = n;

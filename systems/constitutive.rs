@@ -11,8 +11,8 @@
 //!    σ = −P I + τ: R′ = −ε σ′/ρ² where σ′ > 0, rotated back.
 //!
 //! The strain rate fed to the Johnson-Cook rate term is the equivalent deviatoric rate (10)
-//! divided by the quasi-static time scale S (physics.md §3); the rate ratio inside ln is
-//! clamped at ≥ 1 (physics.md decision, as LAMMPS MACHDYN and Radioss).
+//! divided by the quasi-static time scale S (docs/physics.md §3); the rate ratio inside ln is
+//! clamped at ≥ 1 (docs/physics.md §2.4, as LAMMPS MACHDYN and Radioss).
 //!
 //! References: Johnson & Cook (1983); Wilkins (1964) radial return; Gray, Monaghan & Swift,
 //! CMAME 190 (2001) 6641 (artificial stress); the paper's eqs. (6), (9), (14)–(16).
@@ -143,8 +143,8 @@ pub fn constitutive(
     // hardening and rate factors are ≥ A and ≥ 1); a trial stress at or below (1 − D) times
     // it is elastic, and the Johnson-Cook powers and logarithm are skipped.
     // The thermal factor 1 − T*ᵐ, fixed per material (no heating in the schedule): computed
-    // here once instead of a power per particle and step (the same values; with the rate
-    // logarithm skipped where it is 0, 0.90× the system's time, fe_can from t = 2.2 ms).
+    // here once instead of a power per particle and step, the same values
+    // (see `docs/decisions/0009-contact-on-the-rows-that-can-act.md`).
     let (floor, thermal): (Vec<f64>, Vec<f64>) = mats
         .entries
         .iter()

@@ -22,7 +22,7 @@
 //!   `Damage::debris_r0` = min(dx, distance to its nearest particle at failure). Each
 //!   invalidation is recorded in [`DamageLog`].
 //!
-//! **Decision (triaxiality sign)**, physics.md §2.5: η = −P/σ_eq, the standard Johnson-Cook
+//! **Decision (triaxiality sign)**, docs/physics.md §2.5: η = −P/σ_eq, the standard Johnson-Cook
 //! convention (positive in tension). The paper's text says P/σ_eq; a law whose constants were
 //! printed for that convention carries [`TriaxialitySign::Paper`] and converts inside
 //! [`DamageLaw::fracture_strain`], so this system always passes the standard η.
@@ -197,7 +197,7 @@ pub fn damage_increment(
 }
 
 /// Reference strain rate ε̇₀ of a material's rate terms: its Johnson-Cook ε̇₀, or 1 s⁻¹
-/// (physics.md §2.4) for an elastic material.
+/// (docs/physics.md §2.4) for an elastic material.
 fn ref_rate(spec: &MaterialSpec) -> f64 {
     spec.johnson_cook().map_or(1.0, |jc| jc.ref_strain_rate)
 }

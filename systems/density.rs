@@ -11,6 +11,7 @@
 //! It damps the particle-scale (checkerboard) pressure noise that shear bands produce — noise
 //! that, with a damage law, reads as spurious hydrostatic tension (η > 1) in a zone that is in
 //! compression. It is antisymmetric in the pair, so Σ mᵢ/ρᵢ² ρ̇ᵢ-weighted mass is not created.
+//! The damage scenes run δ = 0.1, the Segal check none (docs/physics.md §2.2).
 //!
 //! Sums run over the same-body neighbours of the current list (invalid particles excluded),
 //! each pair visited once ([`crate::systems::neighbors::pair_pass_compact`], which also
@@ -18,23 +19,16 @@
 //! and the diffusion term are the same for both particles of a pair up to the mass and sign,
 //! so one kernel evaluation serves both.
 //!
-//! **Decision (speed)**: without the gradient correction, the same pair loop also sums the
-//! velocity gradient of [`crate::systems::strain_rate`] and writes the strain rate and spin,
-//! which saves a pass over all pairs (fe_can: 0.9× the whole run). Its volumes Vⱼ = mⱼ/ρⱼ
-//! then use ρ before this step's density update, ρⁿ⁻¹ instead of ρⁿ: a relative change of
-//! dt·ρ̇/ρ (≈ 1e-5 in the ECAP scenes) in each weight, first order in dt like the scheme.
-//! With the correction on, the strain-rate system keeps its own pass with ρⁿ.
-//! With `numerics.simd` (default, x86-64) this fused pass takes the kept pairs two at a time
-//! in SSE2 lanes ([`lanes`]; the decision and its measurement are in
-//! [`crate::systems::neighbors`]).
-//!
-//! **Decision (speed)**: with the diffusion term, its 1/(r² + 0.01h²) and the kernel's 1/r
-//! come from one division per pair ([`crate::kernel::CubicSpline::w_f_and_inv`]), the values
-//! equal to the two divisions' up to the last bits. Measured in one process, old and new
-//! form alternating every 50 steps on the same state (20 blocks each, fe_can from t = 2.2 ms
-//! and t = 0.9 ms, 2 threads, median block): density pass 0.94× and 0.99× the time. Both
-//! pieces of the spline computed and one selected, with that one division, was slower
-//! (1.07×).
+//! Without the gradient correction, the same pair loop also sums the velocity gradient of
+//! [`crate::systems::strain_rate`] and writes the strain rate and spin: one pass over the pairs
+//! for both. Its volumes Vⱼ = mⱼ/ρⱼ then use ρ before this step's density update, ρⁿ⁻¹ instead
+//! of ρⁿ: a relative change of dt·ρ̇/ρ (≈ 1e-5 in the ECAP scenes) in each weight, first order
+//! in dt like the scheme. With the correction on, the strain-rate system keeps its own pass
+//! with ρⁿ. With the diffusion term, its 1/(r² + 0.01h²) and the kernel's 1/r come from one
+//! division per pair ([`crate::kernel::CubicSpline::w_f_and_inv`]), equal to the two divisions'
+//! up to the last bits. See `docs/decisions/0006-one-pass-for-density-and-strain-rate.md`.
+//! With `numerics.simd` (default, x86-64) this pass takes the kept pairs two or four at a time
+//! in lanes ([`lanes`], see [`crate::systems::neighbors`]).
 //!
 //! References: J.J. Monaghan, Rep. Prog. Phys. 68 (2005) 1703, eq. (2.19); the paper's
 //! eqs. (4), (5).

@@ -5,10 +5,10 @@
 //!
 //! **Decision (speed limit)**: nothing in these runs moves near c_L (ECAP punches at
 //! 10–20 m/s; debris leaves the exit at tens of m/s; the flyer plate hits at 10 m/s), so a
-//! particle faster than c_L is a blown-up solution. Before this check a debris clump that a
-//! fault in the repulsion drove to 12 km/s (al_can, fifteenth session) did not stop the run:
-//! debris may leave the domain, so it flew on, and the lists were rebuilt every step over an
-//! ever larger box — the run went on for hours instead of stopping with its reason.
+//! particle faster than c_L is a blown-up solution (docs/physics.md §2.8). Debris may leave
+//! the domain, so without this check a runaway debris particle would fly on while the lists
+//! are rebuilt every step over an ever larger box, and the run would go on for hours instead
+//! of stopping with its reason (see `docs/decisions/0014-debris-repulsion.md`).
 
 use crate::components::{Damage, Density, Kinematics, Material, Particle, Stress};
 use crate::particle_table;

@@ -1,4 +1,4 @@
-//! Leap-frog integration (paper §2.2, physics.md §2.8) in its kick–drift form:
+//! Leap-frog integration (paper §2.2, docs/physics.md §2.8) in its kick–drift form:
 //!
 //! v^{n+½} = v^{n−½} + a^n dt,  x^{n+1} = x^n + v^{n+½} dt,  e^{n+1} = e^n + ė^n dt,
 //!

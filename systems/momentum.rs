@@ -7,45 +7,36 @@
 //! deᵢ/dt = ½ Σⱼ mⱼ (Pᵢ/ρᵢ² + Pⱼ/ρⱼ² + Πᵢⱼ) vᵢⱼ·∇ᵢWᵢⱼ + τᵢ:ε̇ᵢ/ρᵢ
 //! (plane strain: τ:ε̇ = τ_xx ε̇_xx + τ_yy ε̇_yy + 2τ_xy ε̇_xy), zero for an invalid particle.
 //!
-//! **Decision (speed)**: the deviatoric work τ:ε̇/ρ is added where each particle's pair sums
-//! are read back, not by a system of its own. Until the twentieth session an `energy` system
-//! after the contact systems added it in a pass over every particle; the stress, strain rate
-//! and density it read are the same there (nothing between them changes those), and
-//! `½ Σ + τ:ε̇/ρ` is the same single addition, so the results are the same bits. Measured in
-//! one process (`examples/from_frame fe_can.ron FRAME 2000 --ab ...`, 2 threads, fe_can's state
-//! at t = 1.21 ms, a temporary switch): the momentum pass 0.447 → 0.461 ms per step, the energy
-//! system's 0.023 ms gone, the whole step 0.994× and 0.995× in two runs. An extension that
-//! adds to de/dt (adiabatic heating, say) goes in [`crate::schedule::SphSet::Energy`], after
-//! this system and the contacts.
+//! The deviatoric work τ:ε̇/ρ is added where each particle's pair sums are read back, not by
+//! a system of its own: the stress, strain rate and density it reads are the same there, and
+//! `½ Σ + τ:ε̇/ρ` is one addition either way (see
+//! `docs/decisions/0008-deviatoric-work-in-the-momentum-pass.md`). An extension that adds to
+//! de/dt (adiabatic heating, say) goes in [`crate::schedule::SphSet::Energy`], after this
+//! system and the contacts.
 //!
 //! The paper's (17) writes a leading minus with σ; with σ = −P I + τ the sign above is the one
-//! that makes pressure repulsive (Monaghan 2005, eq. (3.5) for P alone). c̄ is the mean bulk
-//! sound speed c₀ of the pair.
+//! that makes pressure repulsive (Monaghan 2005, eq. (3.5) for P alone; docs/physics.md
+//! §2.7). c̄ is the mean bulk sound speed c₀ of the pair.
 //!
-//! Speed: the per-neighbour data (x, v, σ/ρ², R̃, ρ, c₀, m, P/ρ²) are first packed per
-//! particle into one 128-byte record ([`PairData`]), so the pair loop touches two cache lines
-//! per neighbour instead of six components; the
-//! viscosity term, needed by both (17) and (18), is computed once per pair, and each pair is
-//! visited once ([`crate::systems::neighbors::pair_pass`]): the bracket of (17) is symmetric
-//! and ∇ⱼWⱼᵢ = −∇ᵢWᵢⱼ, so j receives −mᵢ/mⱼ times i's force term, and the same energy term
-//! weighted by mᵢ. With `numerics.simd` (default, x86-64) the stored pairs go two at a time
-//! through SSE2 lanes ([`lanes`]; the decision and its measurement are in
-//! [`crate::systems::neighbors`]); the scalar [`pair_terms`] serves the rest (`simd: false`,
-//! other platforms, artificial-stress exponents other than 4, a lone momentum system).
+//! The per-neighbour data (x, v, σ/ρ², R̃, ρ, c₀, m, P/ρ²) are packed per particle into one
+//! 128-byte record ([`PairData`]), so the pair loop touches two cache lines per neighbour
+//! instead of six components; the viscosity term, needed by both (17) and (18), is computed
+//! once per pair, and each pair is visited once
+//! ([`crate::systems::neighbors::pair_pass`]): the bracket of (17) is symmetric and
+//! ∇ⱼWⱼᵢ = −∇ᵢWᵢⱼ, so j receives −mᵢ/mⱼ times i's force term, and the same energy term
+//! weighted by mᵢ. With `numerics.simd` (default, x86-64) the stored pairs go two or four at
+//! a time through the lanes ([`lanes`], see [`crate::systems::neighbors`]); the scalar
+//! [`pair_terms`] serves the rest (`simd: false`, other platforms, artificial-stress exponents
+//! other than 4, a lone momentum system).
 //!
-//! **Decision (speed)**: the records are written by the constitutive pass
-//! ([`crate::systems::constitutive`], into [`MomentumRecords`]) while it has each row's new
-//! stress in hand, rather than in a pass of this system that reads the stress, density,
-//! material, mass and position columns again. The damage system between the two writes
-//! only `Damage`. This system takes them if they are this step's and no column they came
-//! from was written since through `Mut` (bevy's column summary ticks): an extension in
-//! between that changes the stress, or a test, makes it pack its own
+//! The records are written by the constitutive pass ([`crate::systems::constitutive`], into
+//! [`MomentumRecords`]) while it has each row's new stress in hand. The damage system between
+//! the two writes only `Damage`. This system takes them if they are this step's and no column
+//! they came from was written since through `Mut` (bevy's column summary ticks): an extension
+//! in between that changes the stress, or a test, makes it pack its own
 //! (`momentum_sees_stress_written_after_the_constitutive_pass`). The same expression either
-//! way ([`PairData::of`]), so the same bits (fe_can at dx = 0.5 mm to 0.6 ms and segal at
-//! dx = 0.5 mm to 0.4 ms byte-equal). Measured in one process (`from_frame ... 2000 --ab`,
-//! the old path behind a temporary switch; fe_can from t = 1.22 ms on 2, 1 and 2 threads,
-//! then from t = 2.42 ms twice on 2): constitutive +0.024 to +0.044 ms per step, momentum
-//! −0.040 to −0.069 ms, whole step 0.976, 0.993, 1.001, 0.984, 0.993 of the old.
+//! way ([`PairData::of`]), so the same bits (see
+//! `docs/decisions/0007-momentum-records-from-the-constitutive-pass.md`).
 //!
 //! **Kernel-gradient correction** (`numerics.gradient_correction`): the strain-rate system
 //! then measures the velocity gradient with the corrected kernel gradient ∇̃ᵢWᵢⱼ = Cᵢ∇ᵢWᵢⱼ,
@@ -57,9 +48,9 @@
 //! corrected strain rate. Without it, the forces are the conjugate of the *plain* gradient
 //! while the stress follows the corrected one: near a free surface Mₓₓ < 1, so the surface
 //! rows transmit only Mₓₓ σ — a bending plate is too soft by a layer of ≈ 0.9 dx
-//! (oscillating plate at H/dx = 10: period +15.5 % with the plain stress term, +9.4 % with
-//! the corrected one). The viscosity term Πᵢⱼ, the artificial stress and the energy equation
-//! keep the plain gradient: the artificial stress is a pair repulsion against the tensile
+//! (oscillating plate at H/dx = 10, ε = 0.3, α = β = 1: period +15.5 % with the plain stress
+//! term, +9.4 % with the corrected one). The viscosity term Πᵢⱼ, the artificial stress and
+//! the energy equation keep the plain gradient: the artificial stress is a pair repulsion against the tensile
 //! instability, not a continuum stress, and it softens a bending plate on its tension side by
 //! an amount that does not vanish with dx; corrected, it is amplified in the surface rows
 //! where the bending stress peaks (plate period at H/dx = 10: 0.2789 s with it corrected,
@@ -85,19 +76,11 @@ use rayon::prelude::*;
 
 /// Monaghan viscosity Πᵢⱼ (zero for separating pairs).
 ///
-/// **Decision (speed)**: computed for every pair and selected, without a branch on the sign
-/// of vᵢⱼ·xᵢⱼ: in a sheared flow approaching and separating pairs alternate at random, and
-/// the mispredicted branch cost more than the arithmetic. The values are the same to the bit
-/// as the branching form's. Measured with `examples/from_frame` (1 thread, 1,000 steps from
-/// the particle state of fe_can at t = 2.2 ms): momentum pass 1.00–1.08 → 0.80–0.85 ms per
-/// step; from t = 0.6 ms 1.22–1.24 → 1.02–1.14 ms; in the first steps of the stroke, where
-/// the billet is compressed and the branch predictable, 0.94–0.99 → 1.07–1.14 ms.
-///
-/// **Decision (speed)**: one division, Π = hvₓ(βhvₓ − αc̄d)/(d²ρ̄) with vₓ = vᵢⱼ·xᵢⱼ and
-/// d = r² + 0.01h², the same expression as (−αc̄μ + βμ²)/ρ̄ with μ = hvₓ/d, which takes two;
-/// the values differ in the last bits only. Measured in one process, the old and new form
-/// alternating every 50 steps on the same evolving state (20 blocks each, fe_can from
-/// t = 2.2 ms, 2 threads; the median block): momentum pass 0.88–0.92× the time.
+/// Computed for every pair and selected, without a branch on the sign of vᵢⱼ·xᵢⱼ: in a
+/// sheared flow approaching and separating pairs alternate at random, and a mispredicted
+/// branch costs more than the arithmetic. One division: Π = hvₓ(βhvₓ − αc̄d)/(d²ρ̄) with
+/// vₓ = vᵢⱼ·xᵢⱼ and d = r² + 0.01h², which is (−αc̄μ + βμ²)/ρ̄ with μ = hvₓ/d rearranged. See
+/// `docs/decisions/0003-pair-passes-keep-the-pairs-inside-the-support.md`.
 #[inline(always)]
 pub fn viscosity(vij: DVec2, xij: DVec2, h: f64, c: f64, rho: f64, alpha: f64, beta: f64) -> f64 {
     let vx = vij.dot(xij);

@@ -1,17 +1,9 @@
 //! Neighbour search: a cell list builds Verlet lists (radius 2h + skin) that are kept across
 //! steps until two particles, or a particle and a boundary particle, may have closed in by
 //! more than the skin: the largest particle displacement since the build plus the larger of
-//! the second largest and the largest boundary displacement.
-//!
-//! **Decision (speed)**: the cells are half the list radius and searched two to each side
-//! (25 cells of (r/2)² cover 25/36 of the area of 9 cells of r², so 30 % fewer candidates
-//! are tested), and a build tests each candidate once: every fixed chunk of
-//! `BUILD_CHUNK` (256) rows fills its own lists, which are then copied into place (before, a
-//! counting pass and a filling pass tested every candidate twice). The lists are the same
-//! entries in the same order as the two-pass build's (fe_can at dx = 0.5 mm, 20,000 steps,
-//! 158 builds, 50 failed particles: series and frames equal to the bit). A forced build from
-//! fe_can's state at t = 2.2 ms (`examples/from_frame`, 2 threads, six runs in turn): 7.0–8.7
-//! ms → 4.4–5.3 ms.
+//! the second largest and the largest boundary displacement (docs/physics.md §2.1). The cells
+//! are half the list radius, searched two to each side, and a build tests each candidate once
+//! (see `docs/decisions/0001-verlet-lists-and-cell-search.md`).
 //!
 //! Same-body pairs are listed once (`j > i`), and the pair passes (density, strain rate,
 //! momentum) are symmetric: [`pair_pass`] visits each pair once, adds its contribution to
@@ -21,72 +13,29 @@
 //! [`pair_finish`] adds the buffers that cover a particle. Blocks do not depend on the
 //! thread count, so the sums (and the run) are the same on any number of threads.
 //!
-//! **Decision (speed): two pairs at a time in SSE2 lanes** (`numerics.simd`, default on
-//! x86-64). The density pass's arithmetic on the pairs inside the support and the momentum
-//! pass take a row's kept pairs two by two ([`pair_pass_compact_rows`],
-//! [`pair_pass_active_rows`]): each of the two f64 lanes of an SSE2 register computes one
-//! pair with the scalar code's expressions (both spline pieces, one selected; the kernel
-//! values equal the scalar ones to the bit, `kernel::tests`), the neighbours' fields are
-//! loaded straight from their records (no staging arrays), i's sums are kept per lane and
-//! added at the row's end, and j's are added pair by pair as before; an odd last pair goes
-//! through the scalar code. So the only change is the order in which a row's own
-//! sum is added: results agree with `simd: false` to round-off (tests/simd.rs: segal, 6,000
-//! steps, positions within 10⁻¹⁵ m), and `simd: false` is the scalar code of earlier
-//! versions to the bit (fe_can at dx = 0.5 mm to t = 0.6 ms, 17,018 steps, 70 failed
-//! particles: series and frames byte-equal with the previous build). SSE2 is the baseline of
-//! every x86-64 processor, so every x86-64 machine gives the same bits. The pairs are
-//! instruction-bound, not memory-bound (a 16-byte instead of 24-byte stored pair changed
-//! nothing: whole process 1.008×): the lanes halve the arithmetic instructions. Measured in
-//! one process, scalar (B) against lanes (A), `from_frame ... 2000 --set
-//! numerics.damage_coupling=Uncoupled --ab numerics.simd=false`, median blocks of 50 steps:
-//! from fe_can's state at t = 1.82 ms on 2 threads, whole step 1.197× (density 1.287×,
-//! momentum 1.320×), on 1 thread 1.239×; from the start of the stroke 1.159× and 1.164×
-//! (density 1.09×: there the lattice makes the scalar piece test predictable, and the lanes
-//! compute both pieces). Earlier attempts with lanes of 4 or 8 gathered through arrays were
-//! no faster (ninth and sixth sessions, docs/performance-log.md).
+//! **Pair sums in lanes** (`numerics.simd`, default on x86-64; `numerics.avx2` and
+//! `numerics.avx512` where the processor has those features, found at run time). The density
+//! pass's arithmetic on the pairs inside the support and the momentum pass take a row's kept
+//! pairs two at a time in SSE2 lanes, or four at a time in AVX lanes
+//! ([`pair_pass_compact_rows`], [`pair_pass_active_rows`]). Each lane computes one pair with
+//! the scalar code's expressions and no fused multiply-add; i's lane sums are added at the
+//! row's end in the two-lane order, j's pair by pair, and the pairs left over go through the
+//! narrower code. So the four-lane loops, and their AVX-512VL build, give the two-lane results
+//! to the bit, the lanes agree with `simd: false` to round-off (`tests/simd.rs`), and every
+//! x86-64 machine gives the same bits (SSE2 is the baseline of x86-64). The records
+//! ([`PairRec`], `momentum::PairData`) are `repr(C)` groups of four f64, loaded whole and
+//! transposed into the lanes ([`crate::kernel::x4::gather`], [`crate::kernel::x2::gather2`]);
+//! j's sums are added by whole groups, the same terms in the same order. See
+//! `docs/decisions/0004-pair-sums-in-lanes.md` and
+//! `docs/decisions/0005-whole-records-in-whole-sums-out.md`.
 //!
-//! **Decision (speed): four pairs at a time where the processor has AVX2** (`numerics.avx2`,
-//! default on; found at run time, so the binary still runs on any x86-64). The same passes
-//! take a row's kept pairs four by four in the lanes of an AVX register, each lane with the
-//! two-lane code's expressions (no fused multiply-add, which would change the rounding), and
-//! add i's four lane sums into the two-lane sums lower half first, then upper half: the
-//! order in which the two-lane loop adds those four pairs. The last two or three pairs go
-//! through the two-lane and scalar code as before. So the results are the two-lane results
-//! to the bit (`tests/simd.rs`: segal at dx = 1 mm, 4,000 steps, with and without diffusion
-//! and artificial stress; `kernel::tests`: the four-lane kernel against the scalar one;
-//! fe_can at dx = 0.5 mm to t = 0.6 ms, 17,018 steps and 71 failed particles: series,
-//! boundaries and frames byte-equal with the two-lane build), and a cluster job's bits do not
-//! depend on whether its node has AVX2. The lanes halve the arithmetic again. Measured in
-//! one process (`from_frame fe_can.ron FRAME 2000 --set numerics.damage_coupling=Uncoupled
-//! --ab numerics.avx2=false`, 2 threads, 20 blocks of 50 steps, median block, fe_can's state
-//! at t = 1.23 ms): whole step 1.107×, density pass 1.185×, momentum pass 1.144×.
-//!
-//! **Decision (speed): whole records in, whole sums out** (nineteenth session). The pair
-//! records ([`PairRec`], `momentum::PairData`) are `repr(C)` groups of four f64, so the
-//! four-lane loops load each neighbour's group in one 32-byte load and transpose four of
-//! them into fields ([`crate::kernel::x4::gather`]), and the two-lane loops take 16 bytes of
-//! a record at a time ([`crate::kernel::x2::gather2`]); before, every field of every
-//! neighbour was inserted into its lane on its own (`quad`, `pair`). On the j side each
-//! pair's terms are multiplied in the lanes and added to j's sum by one 32- or 16-byte add
-//! per group of terms instead of one scalar multiply-add per term: bⱼ − mᵢx is
-//! bⱼ + (−mᵢ)x to the bit, and a row's neighbours are distinct, so every sum receives the
-//! same terms in the same order. The runs are the same to the bit (fe_can at dx = 0.5 mm to
-//! t = 0.6 ms and segal at dx = 0.5 mm to 0.4 ms: series, boundaries and frames
-//! byte-equal). Measured in one process with the old loops behind a temporary switch
-//! (`from_frame fe_can.ron FRAME 2000 --ab`, median blocks of 50 steps, fe_can's coupled
-//! state at t = 1.22 ms): old over new, density pass 1.065–1.072× and momentum 1.056–1.064×
-//! on 2 threads, 1.054× and 1.079× on 1; whole step 1.041–1.052× on 2 threads and 1.026× on
-//! 1; from the start of the stroke (four lanes only, before the two-lane loops had it)
-//! 1.038×.
-//!
-//! SPH pairs are only formed within one body and between valid particles (physics.md §2.1);
-//! each particle also lists the boundary particles within the list radius for the penalty
-//! contact, the valid particles of other bodies for body contact, and the repulsion
+//! SPH pairs are only formed within one body and between valid particles (docs/physics.md
+//! §2.1); each particle also lists the boundary particles within the list radius for the
+//! penalty contact, the valid particles of other bodies for body contact, and the repulsion
 //! candidates of [`crate::systems::repulsion`] (invalid particles near a valid one, every
 //! particle near an invalid one) within the repulsion's range plus the skin, not the list
-//! radius 2h + skin. **Decision (speed)**: 1.3 dx instead of 3.3 dx lists (3.3/1.3)² ≈ 6×
-//! fewer candidates, of which the repulsion used only those within its range. Debris moves
-//! with the rest: the skin test covers it.
+//! radius 2h + skin (see `docs/decisions/0009-contact-on-the-rows-that-can-act.md`). Debris
+//! moves with the rest: the skin test covers it.
 //!
 //! Reference: L. Verlet, Phys. Rev. 159 (1967) 98 (neighbour lists with a skin).
 
@@ -210,11 +159,8 @@ pub fn neighbors(
     // Boundary particles as flat arrays: the fixed attributes when the set changes, the
     // positions and velocities of the slots whose component changed since this system last
     // ran (only a moving boundary's; `move_boundaries` leaves a resting wall's untouched).
-    // **Decision (speed)**: before, all 2,246 of fe_can's were copied every step on one
-    // thread. The slots hold the same values either way, so the results are the same bits
-    // (fe_can at dx = 0.5 mm to 0.6 ms and segal at dx = 0.5 mm to 0.4 ms byte-equal). This
-    // system's time from fe_can's state at t = 1.22 ms (`from_frame`, 2 threads, four pairs of
-    // processes in turn): 0.073, 0.073, 0.073, 0.058 → 0.066, 0.066, 0.062, 0.062 ms per step.
+    // The slots hold the values a full copy would
+    // (see `docs/decisions/0001-verlet-lists-and-cell-search.md`).
     let nb = bq.iter().len();
     // One pass: each slot's entity checked against the query's order, and copied if changed.
     let mut same_set = snap.entity.len() == nb;
@@ -558,15 +504,11 @@ fn compressed_rows(counts: &[[u32; 4]], k: usize, start: &mut Vec<u32>, idx: &mu
 /// What a particle brings to the density and strain-rate pair sums, packed in one cache line
 /// so that a neighbour costs one gather instead of three components.
 ///
-/// **Decision (speed): a failure does not rebuild the lists.** An invalid particle's
-/// position here is NaN, so every listed pair with it fails the passes' `r² < (2h)²` test
-/// (NaN compares false) and leaves the sums as a list built without it would, at no cost
-/// in the pair loops. Before, each step with a failure forced a list build. With the
-/// displacement bound of [`neighbors`] (d₁ + max(d₂, b₁) instead of 2 max(d, b) + min(d, b))
-/// the whole fe_can run went from 6,665 builds to 3,089 and from 275.8 s to 250.4 s
-/// (2 threads, alone, in turn; results change in the last bits, so the crack pattern
-/// changes as a change of build changes it). The repulsion's short lists hold every
-/// particle for that reason, and body contact skips invalid candidates.
+/// **A failure does not rebuild the lists.** An invalid particle's position here is NaN, so
+/// every listed pair with it fails the passes' `r² < (2h)²` test (NaN compares false) and
+/// leaves the sums as a list built without it would, at no cost in the pair loops. The
+/// repulsion's short lists hold every particle for that reason, and body contact skips
+/// invalid candidates (see `docs/decisions/0002-no-list-build-after-a-failure.md`).
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(64))]
 pub struct PairRec {
@@ -729,20 +671,11 @@ where
 /// of each kept pair and returns (W, (dW/dr)/r), stored with it for [`pair_pass_active`]
 /// (row `i` from `start[i]`, `active_count[i]` entries, in list order).
 ///
-/// **Decision (speed)**: the momentum pass then visits only the pairs inside the support:
-/// 73 % of the list in the fe_can lattice, 80 % late in the stroke (the rest is the skin),
-/// and has no distance branch. Measured with `farm-bench` (median of 6 runs in turn,
-/// new/old wall): 1.00 on fe_can's first 3,000 steps, 0.98 on 1,500 steps from the
-/// particle state of a frame at t = 2.4 ms. The results are bit-identical (the same pairs,
-/// the same order). Each row is compacted first and then computed, rather than testing
-/// each pair's distance in the arithmetic loop: once the lattice is sheared, which listed
-/// pairs are in the skin is as good as random and that branch mispredicts. Measured with
-/// `examples/from_frame` (1 thread, 1,000 steps from fe_can's state at t = 2.2 ms): density
-/// pass 1.22–1.29 → 1.06–1.10 ms per step, bit-identical.
-/// Tried and not kept, the same way: the skin's pairs through the full arithmetic with
-/// W = ∇W = 0 and no branch (`std::hint::select_unpredictable`): 1.13× the density pass's
-/// time (a fifth more pairs at full cost; an earlier session's form of it, 1.26×); the
-/// spline's two pieces both computed and one selected, after the compaction: 1.24×.
+/// The momentum pass then visits only the pairs inside the support (73–80 % of the list; the
+/// rest is the skin), in the same order, with no distance branch. Each row is compacted first
+/// and then computed, rather than testing each pair's distance in the arithmetic loop: once
+/// the lattice is sheared, which listed pairs are in the skin is as good as random and that
+/// branch mispredicts. See `docs/decisions/0003-pair-passes-keep-the-pairs-inside-the-support.md`.
 pub fn pair_pass_compact<T, I, P, D, F>(
     nl: &mut NeighborList,
     n: usize,

@@ -7,69 +7,50 @@
 //! with i valid (any body), j invalid, r₀ = r₀,ⱼ and k = `numerics.wall_penalty`: the bounded
 //! linear penalty of the walls and of body contact.
 //!
-//! **Decision (contact distance of fresh debris)**: r₀,ⱼ = min(dx, distance from j to its
-//! nearest particle when it failed), set by [`crate::systems::damage`]. In a sheared,
-//! disordered band neighbours sit at 0.6–0.9 dx; with r₀ = dx the spring between a new debris
-//! particle and them was born compressed and released energy that was never stored: in fe_can
-//! at dx = 0.5 mm the kinetic energy went from 87 to 2,800 J/m within 2 µs of the first 25
-//! failures (≈ 700 m/s per failed particle, 500× the elastic energy they held) and the whole
-//! billet turned to debris gas within 0.15 ms. The stiffness stays k c_L²/dx² (the wall's
-//! at r₀ = dx) when r₀ is shorter: with (r₀ − r)/r₀² the spring stiffened as 1/r₀², and at
-//! r₀ ≈ 0.3 dx several such contacts pushed ω dt past the leap-frog limit (measured in
-//! fe_can at dx = 0.25 mm: kinetic energy 8,070 J/m at t = 0.8 ms and dt down to 0.4 of its
-//! value).
+//! The decisions, each measured in `docs/decisions/0014-debris-repulsion.md`
+//! (docs/physics.md §2.6):
 //!
-//! **Decision (force law)**: the paper's (19) is a Lennard-Jones force
-//! D̃[(r₀/r)^12 − (r₀/r)^4]xᵢⱼ/r² with r₀ = 2 particle diameters and D̃ = (max speed of the
-//! invalid particles)². Run as written in the canned and bare ECAP scenes it threw particles
-//! out within a few steps of the first failure: at r₀ = 2dx the lattice neighbours of a failed
-//! particle sit at r₀/2, where the push is ≈ 4080 D̃/dx (≈ 100 m/s per step at 20 m/s); at
-//! r₀ = dx with D̃ capped at (0.05 c_L)² debris squeezed by the flow still reached r < 0.8 r₀,
-//! where the r^−12 core exceeds the explicit step's stability (measured at dx = 0.5 mm:
-//! a can particle reached 7.9×10⁶ m/s at t = 0.36 ms in fe_can and the time step collapsed).
-//! The linear law has the same range and role, is stable at any overlap (its frequency
-//! √k c_L/r₀ stays below 2/dt) and conserves momentum with the reaction below.
-//!
-//! **Decision (reaction on the debris)**: the invalid particle j receives the opposite force,
-//! aⱼ −= (mᵢ/mⱼ) fᵢⱼ, so the pair conserves momentum and debris cannot fly through valid
-//! material: it is stopped by the material it hits instead of pushing a channel through it.
-//! The paper applies (19) to the valid particle and accepts that invalid particles do not
-//! conserve momentum; with the reaction, a debris particle is a rigid ball of radius r₀/2 for
-//! the material, which is what "no overlap between invalid particles and other particles"
-//! (paper §2.2) asks for.
-//!
-//! **Decision (debris–debris force)**: invalid particles also repel each other, with the same
-//! law at the reduced mass, Fᵢⱼ = μᵢⱼ k min(c_L,i, c_L,j)² (r₀ − r)/r₀² · xᵢⱼ/r (the body-contact
-//! form of [`crate::systems::body_contact`]), so Fᵢⱼ = −Fⱼᵢ. At r₀ = dx the lattice
-//! neighbours of a fresh crack sit at r = r₀ and feel nothing, so nothing is blasted apart;
-//! what the force stops is debris sinking into debris. Without it a failed patch under the
-//! punch pressure compacted freely (debris passes through debris), its valid neighbours lost
-//! their support, took large plastic strain and failed in turn: measured in fe_can at
-//! dx = 0.5 mm, 1540 of 1568 core particles failed between t = 0.36 ms (first failure) and
-//! 0.56 ms, when a can particle thrown out of the exit stopped the run.
-//!
-//! **Decision (debris dissipation)**, `numerics.debris_damping` ζ, default 1: every contact of
-//! an invalid particle also has a dashpot along its normal, −2ζω (vᵢⱼ·n̂), ω = √k c_L/dx the
-//! spring's angular frequency, and the total push is never negative (no cohesion). The paper's
-//! repulsion is elastic, so debris kept every bit of energy a contact gave it: in mg_bare the
-//! ground billet became a gas flying out of the exit at 60–100 m/s, 80 % of the kinetic
-//! energy in the debris, and kept `max_ke_ie_ratio` above 0.08. Fragments of a crushed
-//! ductile metal do not rebound elastically; with ζ = 1 a debris–debris contact lets go at
-//! ωt = 2 with a restitution coefficient e⁻² = 0.135 (tested), and debris on valid material
-//! is damped more (ζ√(1 + mᵢ/mⱼ) for the pair). Measured in mg_bare at dx = 0.5 mm: debris
-//! share of the kinetic energy at the end 0.81 → 0.47, invalid particles 1,353 → 782,
-//! `max_ke_ie_ratio` 0.087 → 0.066. The dashpot's rate 2ζω dt ≈ 0.4 stays far inside the
-//! leap-frog limit. ζ = 0 gives the elastic law bit for bit.
+//! - **Contact distance of fresh debris**: r₀,ⱼ = min(dx, distance from j to its nearest
+//!   particle when it failed), set by [`crate::systems::damage`]. In a sheared, disordered
+//!   band neighbours sit at 0.6–0.9 dx; with r₀ = dx the spring between a new debris particle
+//!   and them would be born compressed and release energy that was never stored. The stiffness
+//!   stays k c_L²/dx² (the wall's at r₀ = dx) when r₀ is shorter: a law (r₀ − r)/r₀² stiffens
+//!   as 1/r₀² and pushes ω dt past the leap-frog limit.
+//! - **Force law**: the paper's (19) is a Lennard-Jones force D̃[(r₀/r)^12 − (r₀/r)^4]xᵢⱼ/r²
+//!   with r₀ = 2 particle diameters and D̃ = (max speed of the invalid particles)². At r₀ = 2dx
+//!   the lattice neighbours of a failed particle sit at r₀/2, where the push is ≈ 4080 D̃/dx,
+//!   and the r^−12 core exceeds the explicit step's stability wherever debris is squeezed
+//!   below 0.8 r₀. The linear law has the same range and role, is stable at any overlap (its
+//!   frequency √k c_L/r₀ stays below 2/dt) and conserves momentum with the reaction below.
+//! - **Reaction on the debris**: the invalid particle j receives the opposite force,
+//!   aⱼ −= (mᵢ/mⱼ) fᵢⱼ, so the pair conserves momentum and debris cannot fly through valid
+//!   material: it is stopped by the material it hits instead of pushing a channel through it.
+//!   The paper applies (19) to the valid particle and accepts that invalid particles do not
+//!   conserve momentum; with the reaction, a debris particle is a rigid ball of radius r₀/2 for
+//!   the material, which is what "no overlap between invalid particles and other particles"
+//!   (paper §2.2) asks for.
+//! - **Debris–debris force**: invalid particles also repel each other, with the same law at
+//!   the reduced mass, Fᵢⱼ = μᵢⱼ k min(c_L,i, c_L,j)² (r₀ − r)/r₀² · xᵢⱼ/r (the body-contact
+//!   form of [`crate::systems::body_contact`]), so Fᵢⱼ = −Fⱼᵢ. At r₀ = dx the lattice
+//!   neighbours of a fresh crack sit at r = r₀ and feel nothing, so nothing is blasted apart;
+//!   what the force stops is debris sinking into debris, which would leave the valid
+//!   neighbours of a compacting failed patch without support, to fail in turn.
+//! - **Debris dissipation**, `numerics.debris_damping` ζ, default 1: every contact of an
+//!   invalid particle also has a dashpot along its normal, −2ζω (vᵢⱼ·n̂), ω = √k c_L/dx the
+//!   spring's angular frequency, and the total push is never negative (no cohesion). The
+//!   paper's repulsion is elastic, so debris would keep every bit of energy a contact gives it;
+//!   fragments of a crushed ductile metal do not rebound elastically. With ζ = 1 a
+//!   debris–debris contact lets go at ωt = 2 with a restitution coefficient e⁻² = 0.135
+//!   (tested), and debris on valid material is damped more (ζ√(1 + mᵢ/mⱼ) for the pair). The
+//!   dashpot's rate 2ζω dt ≈ 0.4 stays far inside the leap-frog limit. ζ = 0 gives the elastic
+//!   law bit for bit.
 //!
 //! Pairs: the neighbour list keeps, beside the SPH and contact lists, the repulsion candidates
 //! within [`range`] + skin (`NeighborList::{dstart, didx}`): every other particle, valid or
 //! not, so that a failure needs no new lists; a valid particle takes its invalid candidates,
 //! an invalid one all of them, and only the rows marked `NeighborList::near_debris` are
-//! visited. Each particle then gathers its own
-//! acceleration, the reactions included, with no write to a neighbour. **Decision (speed)**:
-//! before, the system hashed the invalid particles into cells every step and every particle
-//! looked up its 3 × 3 cells: 15.5 % of a fe_can run's system time once 2,500 particles had
-//! failed (`--profile`, first 1.6 ms of the stroke), against 0.2 % in the first 1,500 steps.
+//! visited (see `docs/decisions/0009-contact-on-the-rows-that-can-act.md`). Each particle then
+//! gathers its own acceleration, the reactions included, with no write to a neighbour.
 //!
 //! References: J.J. Monaghan, J. Comput. Phys. 110 (1994) 399 (repulsive boundary force);
 //! the paper's eq. (19) and §2.2.
@@ -81,13 +62,11 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
 
-/// r₀ / dx. **Decision**: the paper sets the cut-off of (19) at "2 times the particle
-/// diameter" (2 dx); that puts the lattice neighbours of a particle that has just failed at
-/// r₀/2, deep in the (r₀/r)^12 core, and the push (≈ 4080 D̃/dx) threw them out at tens of
-/// times the debris speed, raising D̃ and running away (seen in the canned ECAP scenes at
-/// dx = 0.5 mm: particles left the domain within a few steps of the first failure). With
-/// r₀ = dx (Monaghan 1994: zero force at the particle spacing) the repulsion only stops
-/// debris from closing in below one spacing.
+/// r₀ / dx. The paper sets the cut-off of (19) at "2 times the particle diameter" (2 dx);
+/// that puts the lattice neighbours of a particle that has just failed at r₀/2, deep in the
+/// (r₀/r)^12 core, where the push throws them out at tens of times the debris speed. With
+/// r₀ = dx (Monaghan 1994: zero force at the particle spacing) the repulsion only stops debris
+/// from closing in below one spacing (see `docs/decisions/0014-debris-repulsion.md`).
 pub const R0_OVER_DX: f64 = 1.0;
 
 /// The largest contact distance of the repulsion, m: r₀ = `R0_OVER_DX`·dx (a fresh debris
@@ -190,10 +169,9 @@ pub fn repulsion(
                 } else {
                     let cl = mat[i].cl.min(mat[j].cl);
                     // Each of the pair evaluates its own xᵢⱼ: coincident debris is pushed
-                    // apart along ±x by row order. (One direction for both, as before, pushed
-                    // them together along +x, the force never relaxing while they coincide:
-                    // three coincident can particles of al_can reached 12 km/s in a few
-                    // steps and sprayed 322 particles out at over 1 km/s.)
+                    // apart along ±x by row order. One direction for both would push them
+                    // together along +x, the force never relaxing while they coincide, and a
+                    // coincident clump would accelerate as one.
                     let apart = if i < j { DVec2::X } else { -DVec2::X };
                     let r0 = r0_of(i).min(r0_of(j));
                     if let Some(f) = pair(xi - kin[j].x, vi - kin[j].v, cl, r0, apart) {

@@ -3,7 +3,7 @@
 //! ∂v^α/∂x^β|ᵢ ≈ −Σⱼ (mⱼ/ρⱼ) vᵢⱼ^α ∂Wᵢⱼ/∂xᵢ^β with vᵢⱼ = vᵢ − vⱼ.
 //! ε̇ = ½(L + Lᵀ), Ω = ½(L − Lᵀ); plane strain: ε̇_zz = 0.
 //!
-//! **Decision (sign)**, physics.md §2.3: the paper's (7), (8) print no minus sign; with
+//! **Decision (sign)**, docs/physics.md §2.3: the paper's (7), (8) print no minus sign; with
 //! vᵢⱼ = vᵢ − vⱼ the minus is needed for a uniform stretch to give the imposed rate (tested
 //! below).
 //!

@@ -1,4 +1,4 @@
-//! Time step: dt = C·h / maxᵢ(c_L,i + |vᵢ|), physics.md §2.8, with the longitudinal wave
+//! Time step: dt = C·h / maxᵢ(c_L,i + |vᵢ|), docs/physics.md §2.8, with the longitudinal wave
 //! speed c_L = √((K + 4G/3)/ρ₀) rather than the bulk speed c₀, and a force criterion
 //! dt ≤ 0.25·√(h/|a|max) (Monaghan 1992).
 //!

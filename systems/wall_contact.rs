@@ -1,4 +1,4 @@
-//! Penalty contact with walls and the punch (physics.md §2.6): boundary particles push
+//! Penalty contact with walls and the punch (docs/physics.md §2.6): boundary particles push
 //! particles along their normal,
 //!
 //! aᵢ += Σ_b k c_L,ᵢ² (r₀ − d)/r₀² · w(t) n_b  for −r₀/2 < d = (xᵢ − x_b)·n_b < r₀,
@@ -34,7 +34,7 @@
 //! flat wall is capped at |v_t|/(2 dt) in all). The friction's reaction goes into the
 //! boundary's force like the normal one (the punch force then includes the friction on its
 //! face). The heat it makes is not added to any particle's internal energy. With µ = 0 the
-//! frictionless loop runs, to the bit as before.
+//! frictionless loop runs: the same bits as a scene without the option.
 //!
 //! References: J.J. Monaghan, J. Comput. Phys. 110 (1994) 399 (repulsive boundary force);
 //! the paper's eq. (19) and §2.2 ("penalty function method").
@@ -150,9 +150,9 @@ fn contacts<const FRICTION: bool>(
             }
             for (k, out) in rows.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
-                // **Decision (speed)**: only the rows with a boundary particle within the
-                // laws' reach plus the skin at the build can feel one (the build's skin
-                // bound); the others add nothing to the sums. The same bits.
+                // Only the rows with a boundary particle within the laws' reach plus the
+                // skin at the build can feel one (the build's skin bound); the others add
+                // nothing to the sums.
                 if part[i].fixed || !nl.near_wall[i] {
                     continue;
                 }

@@ -6,18 +6,16 @@
 //! with q the nearest surface point and n the surface normal into the channel
 //! ([`crate::die::DieGeometry::surface`]). Every correction is counted in [`WallGuard`] and
 //! reported in `summary.json` (`wall_guard`), so a run shows how often the penalty alone
-//! (systems/wall_contact.rs) would have let a particle through.
+//! (systems/wall_contact.rs) would have let a particle through (docs/physics.md §2.6).
 //!
 //! **Decision**: the wall penalty is a spring of range r₀ = dx/2 whose particles ignore
 //! material more than r₀/2 behind them (so that the wall of one channel does not reach into
 //! the other at the inner corner), so a particle driven hard enough could pass. A rigid die
 //! is impenetrable, so the guard enforces it as a constraint (the particle-reflection wall of
 //! SPH and DEM codes) instead of stiffening the penalty for everyone, which would shorten the
-//! time step. It is a safety net: in the paper-resolution al_can and mg_bare runs it never
-//! acted. The 223 "crossings" of that mg_bare run were debris that had flown out of the exit
-//! channel's open end (a frame-by-frame check found none behind a wall), which
-//! `wall_crossings` then counted as behind a wall (it no longer does, see
-//! [`crate::die::SurfacePoint::open_end`]).
+//! time step. It is a safety net: in the shipped paper-resolution runs it never acts.
+//! Debris that flies out of a channel's open end is not behind a wall, and `wall_crossings`
+//! does not count it (see [`crate::die::SurfacePoint::open_end`]).
 //!
 //! Cost: only particles that lie behind a listed die particle's own surface within one
 //! spacing are tested against the exact surface (a handful per step at most).
