@@ -1,9 +1,10 @@
 //! Material models of the ECAP SPH engine: elastic constants, Johnson-Cook flow stress
 //! (paper eq. 9–11), Johnson-Cook / Børvik damage (eq. 12–13), the checks that refuse
-//! unusable parameter sets (physics.md §5), and the library of named materials.
+//! unusable parameter sets (docs/physics.md §5), and the library of named materials.
 //!
-//! Units are SI throughout: Pa, kg/m³, K, s⁻¹. Equation numbers are those of the paper
-//! (`shared/paper/ecap-can-sph.txt`); decisions are those of `shared/design/physics.md`.
+//! Units are SI throughout: Pa, kg/m³, K, s⁻¹. Equation numbers are those of the paper (Niu et
+//! al., "Study of Numerical Simulation during ECAP Processing of Can Based on SPH"); decisions
+//! are those of docs/physics.md.
 //!
 //! Triaxiality convention: every function here takes η in the **standard** Johnson-Cook
 //! convention, η = σ_m/σ_eq = −P/σ_eq (positive in tension). A [`DamageLaw`] whose constants
@@ -42,7 +43,7 @@ pub struct MaterialSpec {
     pub source: String,
     /// Reference density ρ₀, kg/m³.
     pub density: f64,
-    /// Young's modulus E, Pa. The paper gives none; physics.md §4 handbook values are used.
+    /// Young's modulus E, Pa. The paper gives none; docs/physics.md §4 handbook values are used.
     pub youngs_modulus: f64,
     /// Poisson's ratio ν, in [0, 0.5).
     pub poisson_ratio: f64,
@@ -85,7 +86,7 @@ pub struct JohnsonCook {
     pub t_room: f64,
     /// Melting temperature T_m, K.
     pub t_melt: f64,
-    /// Reference strain rate ε̇₀, s⁻¹. **Decision** (physics.md §2.4): 1 s⁻¹ (the paper
+    /// Reference strain rate ε̇₀, s⁻¹. **Decision** (docs/physics.md §2.4): 1 s⁻¹ (the paper
     /// prints "1 m·s⁻¹").
     #[serde(default = "one")]
     pub ref_strain_rate: f64,
@@ -94,7 +95,7 @@ pub struct JohnsonCook {
 /// Sign convention in which a damage law's D₁–D₃ were written.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum TriaxialitySign {
-    /// η = σ_m/σ_eq = −P/σ_eq, positive in tension (Johnson & Cook 1985, physics.md decision).
+    /// η = σ_m/σ_eq = −P/σ_eq, positive in tension (Johnson & Cook 1985, docs/physics.md §2.5).
     #[default]
     Standard,
     /// η = +P/σ_eq, positive in compression, as the paper's text defines it. Kept so that the
@@ -154,7 +155,7 @@ impl MaterialSpec {
     }
 
     /// Longitudinal (dilatational) wave speed c_L = √((K + 4G/3)/ρ₀), m/s: the speed that
-    /// limits the time step (physics.md §2.8).
+    /// limits the time step (docs/physics.md §2.8).
     pub fn longitudinal_sound_speed(&self) -> f64 {
         ((self.bulk_modulus() + 4.0 * self.shear_modulus() / 3.0) / self.density).sqrt()
     }
@@ -177,7 +178,7 @@ impl MaterialSpec {
 
 impl JohnsonCook {
     /// Homologous temperature T* (paper eq. 11): 0 for T ≤ T_r, (T−T_r)/(T_m−T_r) between,
-    /// and 1 for T ≥ T_m. **Decision** (physics.md §2.4): the paper's 0 above T_m is a typo;
+    /// and 1 for T ≥ T_m. **Decision** (docs/physics.md §2.4): the paper's 0 above T_m is a typo;
     /// molten metal has no strength.
     pub fn homologous_temperature(&self, t: f64) -> f64 {
         if t >= self.t_melt {
@@ -193,7 +194,7 @@ impl JohnsonCook {
     /// Y = (1−D)[A + B(1−D)ε_pⁿ][1 + C ln max((1−D)ε̇_p/ε̇₀, 1)][1 − T*ᵐ].
     ///
     /// `strain_rate` is the physical equivalent plastic strain rate, s⁻¹ (the simulated rate
-    /// already divided by the quasi-static time scale S, physics.md §3). The ln argument is
+    /// already divided by the quasi-static time scale S, docs/physics.md §3). The ln argument is
     /// clamped at ≥ 1 (decision: slow rates never weaken). `eps_p` below 0 is taken as 0 and
     /// `damage` is clamped to [0, 1]; `t` is the temperature, K.
     pub fn yield_stress(&self, eps_p: f64, strain_rate: f64, damage: f64, t: f64) -> f64 {
@@ -344,7 +345,7 @@ pub enum MaterialError {
         /// The range found.
         range: (f64, f64),
     },
-    /// The damage law's fracture strain is ≤ 0 somewhere on its declared range (physics.md §5).
+    /// The damage law's fracture strain is ≤ 0 somewhere on its declared range (docs/physics.md §5).
     /// `eta` and `eps_f` are the point of the scan where ε_f is smallest.
     #[error(
         "material \"{material}\": damage law gives fracture strain ε_f = {} ≤ 0 at triaxiality η = {} (declared range {}..{}); a negative ε_f makes damage decrease — give a calibrated set, narrow triaxiality_range, or set min_fracture_strain",
@@ -399,7 +400,7 @@ fn fmt_num(x: f64) -> String {
 }
 
 /// Checks a material before a run. Refuses non-physical elastic constants, Johnson-Cook
-/// constants and damage settings, and — the key check of physics.md §5 — a damage law whose
+/// constants and damage settings, and — the key check of docs/physics.md §5 — a damage law whose
 /// fracture strain (after its floor, if any) is ≤ 0, or not above the onset strain, anywhere
 /// on its declared triaxiality range, scanned at [`TRIAXIALITY_SCAN_POINTS`] points at the
 /// reference strain rate and the material's own T*.
@@ -796,13 +797,13 @@ mod tests {
         );
         // c_L = sqrt((50 + 4/3·16.667) GPa / 1780) = 6369.8 m/s.
         assert!((mg.longitudinal_sound_speed() - 6369.8).abs() < 0.1);
-        // physics.md §3: iron c_L ≈ 5,900 m/s — Armco (ν 0.29, ρ 7890) gives 5920;
+        // docs/physics.md §3: iron c_L ≈ 5,900 m/s — Armco (ν 0.29, ρ 7890) gives 5920;
         // the paper's row (ν 0.33, ρ 7830) gives 6319.
         let armco = get("armco_iron_jc1985");
         assert!((armco.longitudinal_sound_speed() - 5920.0).abs() < 5.0);
         let iron = get("pure_iron_paper");
         assert!((iron.longitudinal_sound_speed() - 6319.0).abs() < 5.0);
-        // physics.md §9 elastic precursor for Mg: Y(1−ν)/(1−2ν) = 97.5 MPa.
+        // docs/physics.md §9 elastic precursor for Mg: Y(1−ν)/(1−2ν) = 97.5 MPa.
         let y = mg
             .johnson_cook()
             .unwrap()
@@ -876,7 +877,7 @@ mod tests {
         assert!(unfloored.fracture_strain(1.5, 1.0, 0.0) < 0.0);
     }
 
-    /// physics.md §5: the AZ31B family numbers quoted for the calibrated Mg set.
+    /// docs/physics.md §5: the AZ31B family numbers quoted for the calibrated Mg set.
     #[test]
     fn feng_az31b_family_checks() {
         let mut l = law("pure_mg_calibrated");
@@ -1144,12 +1145,12 @@ mod tests {
             1e-14,
             "ln clamp with D",
         );
-        // Time-scale use (physics.md §3): rate 1000× is +0.059·ln(1000) ≈ 41 % at ε_p = 0.
+        // Time-scale use (docs/physics.md §3): rate 1000× is +0.059·ln(1000) ≈ 41 % at ε_p = 0.
         let ratio = jc.yield_stress(0.0, 1000.0, 0.0, 293.0) / jc.a;
         assert_rel(ratio, 1.0 + 0.059 * 1000.0f64.ln(), 1e-14, "rate factor");
     }
 
-    /// physics.md §9 single-point damage: at constant η and ε̇_p, D reaches D_c when
+    /// docs/physics.md §9 single-point damage: at constant η and ε̇_p, D reaches D_c when
     /// ε_p = ε_f(η), to within one step's strain increment.
     #[test]
     fn single_point_damage() {

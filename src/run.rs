@@ -476,10 +476,10 @@ pub fn run(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunReport>
 /// Runs `f` on a worker of the current rayon pool while the pool's other workers stay awake.
 ///
 /// **Decision (speed)**: a step runs about twenty short parallel loops (50–300 µs each at
-/// 8,000 particles). Started from outside the pool, each loop injected a job and woke a pool
-/// thread (a futex wake and a context switch: 17 % of a 1-thread fe_can run in `perf`); between
-/// loops, idle workers fall asleep after a few dozen yields and the next loop waits for the
-/// wake-up. So `f` runs on a worker, and every other worker runs a job that polls the pool
+/// 8,000 particles). Started from outside the pool, each loop injects a job and wakes a pool
+/// thread (a futex wake and a context switch; see `docs/decisions/0010-steps-on-an-awake-pool.md`);
+/// between loops, idle workers fall asleep after a few dozen yields and the next loop waits
+/// for the wake-up. So `f` runs on a worker, and every other worker runs a job that polls the pool
 /// for work ([`rayon::yield_now`]) until `f` returns, yielding the core to the OS between polls.
 /// It does not change what is computed: the pair passes are cut into the same blocks on any
 /// number of threads.
@@ -550,7 +550,7 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     if let Some(o) = &opts.out {
         write_boundaries(sim, &o.join("boundaries.parquet"))?;
     }
-    // With --profile: the cost over the run, one row per series row (see the README).
+    // With --profile: the cost over the run, one row per series row (see docs/performance.md).
     let mut timeline = match (&opts.out, sim.world.get_resource::<schedule::SystemTimes>()) {
         (Some(o), Some(times)) => {
             let mut c: Vec<(String, String)> = [
@@ -640,11 +640,8 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
                 if let Some(die) = sim.world.get_resource::<setup::Die>() {
                     // Behind a wall, not beyond the open end of the entry or exit channel
                     // (where material that left the die is not "behind" it). In parallel:
-                    // the nearest wall point of every particle was most of a sample's cost
-                    // (about 0.66 of 1.2 ms in fe_can, `perf`), and the set does not depend
-                    // on the order. With [`Simulation::state`]'s one-pass order: fe_can's
-                    // first 3,000 steps sampled at every step, 8.57, 9.00, 9.67 s →
-                    // 7.76, 7.16, 8.45 s (2 threads, in turn), the same files.
+                    // the nearest wall point of every particle is most of a sample's cost,
+                    // and the set does not depend on the order.
                     use rayon::prelude::*;
                     let behind: Vec<u32> = (0..st.id.len())
                         .into_par_iter()

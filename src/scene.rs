@@ -318,7 +318,7 @@ pub struct Numerics {
     /// Evaluate the density and momentum pair sums two pairs at a time in SSE2 lanes
     /// (x86-64; default on). The kernel values are the scalar code's to the bit; each row's
     /// sum is added in two lanes, so results agree with `simd: false` to round-off (see
-    /// [`crate::systems::neighbors`]). Off: the scalar loops of earlier versions, bit for bit.
+    /// [`crate::systems::neighbors`]). Off: the scalar loops.
     #[serde(default = "d_true")]
     pub simd: bool,
     /// With `simd`, take the pairs four at a time in AVX lanes where the processor has AVX2
@@ -390,7 +390,7 @@ pub struct OutputSpec {
     pub series_interval: Option<f64>,
 }
 
-/// The punch and its speed program (physics.md §3, quasi-static scaling).
+/// The punch and its speed program (docs/physics.md §3, quasi-static scaling).
 ///
 /// The punch is a row of boundary particles across the entry channel just above the highest
 /// body particle, moving along the entry direction with v(t) = v_sim·½(1 − cos(πt/t_r)) for

@@ -371,7 +371,7 @@ mod tests {
 
     #[test]
     fn paper_can_layout_counts() {
-        // physics.md §1: 8 × 49 mm core → 6,272 particles; 10 × 50 mm can minus the hole → 1,728.
+        // docs/physics.md §1: 8 × 49 mm core → 6,272 particles; 10 × 50 mm can minus the hole → 1,728.
         let dx = 0.25e-3;
         let core = Shape::Rectangle(Rect {
             min: (-9e-3, 0.5e-3),
