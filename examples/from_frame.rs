@@ -25,10 +25,9 @@
 //!
 //! **Approximate restart**: a frame does not hold the stress and density rates or the
 //! artificial stress, so the first steps after loading are a small transient. The debris
-//! contact distances are loaded from the frame's `debris_r0` column (frames written before
-//! the eighteenth session have none; the debris then takes r₀ = dx, whose repulsion is
-//! born loaded and kicks its neighbours: pass `--set numerics.damage_coupling=Uncoupled`
-//! with such frames). This is not a checkpoint: the run does not continue the original one
+//! contact distances are loaded from the frame's `debris_r0` column (a frame without that
+//! column gives the debris r₀ = dx, whose repulsion is born loaded and kicks its neighbours:
+//! pass `--set numerics.damage_coupling=Uncoupled` with such frames). This is not a checkpoint: the run does not continue the original one
 //! bit for bit.
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -75,8 +74,7 @@ fn load_frame(sim: &mut Simulation, path: &Path) -> Result<()> {
         col("tau_xy")?,
     ];
     let (seq, eps, dmg) = (col("seq")?, col("eq_strain")?, col("damage")?);
-    // Frames written before the eighteenth session have no `debris_r0`: the debris then
-    // takes r₀ = dx.
+    // A frame without a `debris_r0` column: the debris then takes r₀ = dx.
     let r0 = match column("debris_r0") {
         Ok(_) => Some(col("debris_r0")?),
         Err(_) => None,

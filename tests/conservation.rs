@@ -93,7 +93,7 @@ fn mass_conserved_and_deviator_traceless() {
 }
 
 /// A uniform-stretch velocity field gives the imposed strain rate with the right sign
-/// (physics.md §2.3 sign decision), and density falls under expansion: in the interior within
+/// (docs/physics.md §2.3 sign decision), and density falls under expansion: in the interior within
 /// 1 % with the plain SPH sum (the lattice quadrature gives 1.0067), everywhere including the
 /// free surfaces to 1e-9 with the gradient correction.
 #[test]

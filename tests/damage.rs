@@ -47,7 +47,7 @@ fn damage_world(entries: Vec<(String, MaterialSpec)>, damage_coupled: bool) -> W
     world
 }
 
-/// physics.md §9 "single-point damage": at constant η and a constant plastic increment per
+/// docs/physics.md §9 "single-point damage": at constant η and a constant plastic increment per
 /// step, D = D_c(ε_p − ε_d)/(ε_f − ε_d) and the particle becomes invalid when ε_p reaches
 /// ε_f(η), to one increment; the event is logged (and the neighbour list is not marked for a
 /// rebuild).
@@ -521,9 +521,9 @@ fn repulsion_pushes_valid_particles_within_r0_only() {
 
 /// Coincident debris (three invalid particles at one point, e.g. pressed onto one spot of a
 /// wall) is pushed apart with no net force: the accelerations weighted by mass sum to zero,
-/// the outer two move in opposite directions. Before, every particle of such a clump took the
-/// same direction for the pair and the clump accelerated as one, by ≈ 2.5 km/s per step at
-/// the paper's resolution (al_can: three can particles at 12 km/s).
+/// the outer two move in opposite directions. With one direction for every pair of such a
+/// clump, the clump would accelerate as one, by ≈ 2.5 km/s per step at the paper's resolution
+/// (see docs/decisions/0014-debris-repulsion.md).
 #[test]
 fn coincident_debris_is_pushed_apart_without_net_force() {
     let dx = 2.5e-4;
@@ -883,8 +883,7 @@ fn the_damage_log_has_the_same_bits_on_any_thread_count() {
 
 /// The frames hold each particle's debris contact distance (`debris_r0`, m): 0 while valid,
 /// in (0, dx] once invalid, equal to the run's own value. mg_bare at dx = 1 mm (500
-/// particles) to t = 0.8 ms, by which its shear zone has failed (34 particles in the
-/// eighteenth session).
+/// particles) to t = 0.8 ms, by which its shear zone has failed.
 #[test]
 fn frames_hold_the_debris_contact_distance() {
     use ecap_ecs::export::{ColumnData, read_table};

@@ -163,7 +163,7 @@ fn profile_marks_run_in_plan_order() {
 /// A reduced-resolution Segal run (dx = 1 mm, 500 particles) completes the whole 40 mm stroke
 /// in well under a minute in release mode, with no wall crossing, and its steady-zone strain
 /// is within 20 % of 2/√3 (coarse: 10 particles across the channel; the paper-resolution
-/// figure is in the README).
+/// figure is in docs/verification.md).
 #[test]
 fn reduced_resolution_ecap_run_completes() {
     let (e, segal) = segal_probe_strain(&[("numerics.dx", "0.001"), ("probes.radius", "0.0021")]);
@@ -190,9 +190,8 @@ fn segal_probe_strain(overrides: &[(&str, &str)]) -> (f64, f64) {
 }
 
 /// The Segal bar at the paper's resolution (dx = 0.25 mm, 8,000 particles, the whole
-/// 40 mm stroke): the mean of the nine probes in the steady zone within 5 % of 2/√3. Tenth
-/// session, C = 0.25: 1.103 (−4.5 %), 511 s on 2 threads; fourteenth, the scene's C = 0.3:
-/// 1.112 (−3.7 %). Long, so not in the default run:
+/// 40 mm stroke): the mean of the nine probes in the steady zone within 5 % of 2/√3
+/// (1.108, −4.1 %; docs/verification.md). Long, so not in the default run:
 /// `cargo test --release -- --ignored segal_steady_strain_within_5_percent`.
 #[test]
 #[ignore = "long: about 10 minutes on 2 threads"]

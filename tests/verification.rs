@@ -1,4 +1,4 @@
-//! Verification cases with closed-form answers (physics.md §9), run through the CLI's own
+//! Verification cases with closed-form answers (docs/physics.md §9), run through the CLI's own
 //! driver. Release mode (`cargo test --release`) keeps these to seconds.
 
 mod common;
@@ -138,8 +138,9 @@ fn corrected_momentum_conserves_linear_momentum() {
 /// The series' `elastic_energy` is the stored elastic energy: on the elastic plate
 /// (H/dx = 10, the shipped numerics) kinetic plus elastic energy stays within 10 % of the
 /// initial kinetic energy over the first 0.1 s (measured: 0.1621–0.1697 J/m against
-/// 0.1626 J/m; the artificial stress does some work, see README), and a quarter period in it holds most of the energy. A wrong
-/// factor in the formula (1/2G for 1/4G, or K for 1/2K) breaks both.
+/// 0.1626 J/m; the artificial stress does some work, see
+/// docs/decisions/0013-oscillating-plate-numerics.md), and a quarter period in it holds most
+/// of the energy. A wrong factor in the formula (1/2G for 1/4G, or K for 1/2K) breaks both.
 #[test]
 fn plate_mechanical_energy_is_kinetic_plus_elastic() {
     let dir = tempfile::tempdir().unwrap();
