@@ -43,7 +43,7 @@ fn die_builds_for_every_crossing_angle_without_gaps() {
 fn printed_mg_damage_set_is_refused() {
     let text = std::fs::read_to_string(common::scene_path("mg_bare.ron")).unwrap();
     let bad = text.replace(
-        "Library(\"pure_mg_calibrated\")",
+        "Library(\"pure_mg_cockcroft_latham\")",
         "Library(\"pure_mg_paper\")",
     );
     let e = load_str(&bad, "mg_bare.ron", &[]).unwrap_err().to_string();
@@ -100,6 +100,7 @@ fn schedules_are_as_planned_and_unambiguous() {
             "neighbors",
             "density",
             "constitutive",
+            "damage_state",
             "damage",
             "momentum",
             "wall_contact",
