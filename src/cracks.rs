@@ -61,6 +61,7 @@ fn find(parent: &mut [usize], mut a: usize) -> usize {
     a
 }
 
+#[allow(clippy::too_many_arguments)]
 /// The cracks of a final state given in particle-id order (`id`, `body`, `x`, `valid`), with
 /// the run's invalidation events and body names.
 pub fn find_cracks(
@@ -109,9 +110,9 @@ pub fn find_cracks(
         }
     }
     let mut groups: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
-    for k in 0..n {
+    for (k, &i) in inv.iter().enumerate() {
         let r = find(&mut parent, k);
-        groups.entry(r).or_default().push(inv[k]);
+        groups.entry(r).or_default().push(i);
     }
     // First event of each particle id.
     let mut first: std::collections::HashMap<u32, &InvalidationEvent> = Default::default();

@@ -112,6 +112,7 @@ pub struct Scene {
 
 /// A material: from the shipped library by name, or given in full.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[allow(clippy::large_enum_variant)] // a scene holds a handful of entries
 pub enum MaterialEntry {
     /// A shipped library material (`ecap-ecs materials` lists them).
     Library(String),
@@ -817,14 +818,12 @@ fn validate(
         1.0,
         true,
     )?;
-    if n.body_interface == BodyInterface::Bonded {
-        if n.gradient_correction {
-            return Err(c.fail(
-                "numerics.gradient_correction",
-                &n.gradient_correction,
-                "false with numerics.body_interface = Bonded",
-            ));
-        }
+    if n.body_interface == BodyInterface::Bonded && n.gradient_correction {
+        return Err(c.fail(
+            "numerics.gradient_correction",
+            n.gradient_correction,
+            "false with numerics.body_interface = Bonded",
+        ));
     }
     c.range("numerics.wall_penalty", n.wall_penalty, 0.0, 100.0, false)?;
     c.range("numerics.debris_damping", n.debris_damping, 0.0, 2.0, true)?;

@@ -35,6 +35,27 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
 
+/// The rows with an other-body candidate in the current lists (the only rows with pairs
+/// across the interface), found again after each list build.
+#[derive(Default)]
+pub struct InterfaceRows {
+    /// `NeighborList::rebuilds` when `rows` was found.
+    at: Option<u64>,
+    rows: Vec<u32>,
+}
+
+impl InterfaceRows {
+    fn of(&mut self, nl: &NeighborList) -> &[u32] {
+        if self.at != Some(nl.rebuilds) {
+            self.rows.clear();
+            self.rows
+                .extend((0..nl.ccount.len() as u32).filter(|&i| nl.ccount[i as usize] > 0));
+            self.at = Some(nl.rebuilds);
+        }
+        &self.rows
+    }
+}
+
 /// The interface terms of the velocity gradient and the continuity equation.
 pub fn bonded_rates(
     mut q: Query<(
@@ -48,6 +69,7 @@ pub fn bonded_rates(
     nl: Res<NeighborList>,
     cfg: Res<SimConfig>,
     clock: Res<SimClock>,
+    mut rows: Local<InterfaceRows>,
 ) {
     let Some((kin, part, mat, dmg, mut den, mut sr)) = particle_table!(q) else {
         return;
@@ -55,13 +77,15 @@ pub fn bonded_rates(
     if nl.ccount.len() != kin.len() {
         return;
     }
+    let rows = rows.of(&nl);
     let k = cfg.kernel;
     let r2max = k.support2();
     let dt = clock.dt_prev;
     // Per row: the cross-pair velocity gradient (row-major) and Σ Vⱼ vᵢⱼ·∇ᵢWᵢⱼ.
-    let sums: Vec<Option<([f64; 4], f64)>> = (0..kin.len())
-        .into_par_iter()
-        .map(|i| {
+    let sums: Vec<Option<([f64; 4], f64)>> = rows
+        .par_iter()
+        .map(|&i| {
+            let i = i as usize;
             if !dmg[i].valid || nl.cross(i).is_empty() {
                 return None;
             }
@@ -92,7 +116,8 @@ pub fn bonded_rates(
         .collect();
     let den = den.bypass_change_detection();
     let sr = sr.bypass_change_detection();
-    for (i, s) in sums.into_iter().enumerate() {
+    for (&i, s) in rows.iter().zip(sums) {
+        let i = i as usize;
         let Some((l, div)) = s else {
             continue;
         };
@@ -124,6 +149,7 @@ pub fn bonded_forces(
     )>,
     nl: Res<NeighborList>,
     cfg: Res<SimConfig>,
+    mut rows: Local<InterfaceRows>,
 ) {
     let Some((kin, part, mat, den, st, dmg, mut acc, mut en)) = particle_table!(q) else {
         return;
@@ -131,6 +157,7 @@ pub fn bonded_forces(
     if nl.ccount.len() != kin.len() {
         return;
     }
+    let rows = rows.of(&nl);
     let k = cfg.kernel;
     let r2max = k.support2();
     let h = k.h;
@@ -145,9 +172,10 @@ pub fn bonded_forces(
         let (a, rho2) = (&st[i].art, den[i].rho * den[i].rho);
         [a[0] * rho2, a[2] * rho2, a[2] * rho2, a[1] * rho2]
     };
-    let terms: Vec<Option<(DVec2, f64)>> = (0..kin.len())
-        .into_par_iter()
-        .map(|i| {
+    let terms: Vec<Option<(DVec2, f64)>> = rows
+        .par_iter()
+        .map(|&i| {
+            let i = i as usize;
             if !dmg[i].valid || nl.cross(i).is_empty() {
                 return None;
             }
@@ -175,7 +203,13 @@ pub fn bonded_forces(
                     s[c] = (si[c] + sj[c]) * inv;
                 }
                 if art {
-                    let fa = (w * inv_wdx).powf(cfg.art_n);
+                    let x = w * inv_wdx;
+                    let fa = if cfg.art_n == 4.0 {
+                        let x2 = x * x;
+                        x2 * x2
+                    } else {
+                        x.powf(cfg.art_n)
+                    };
                     let rj = r_of(j);
                     for c in 0..4 {
                         s[c] += fa * (ri[c] + rj[c]) * inv;
@@ -201,7 +235,8 @@ pub fn bonded_forces(
         .collect();
     let acc = acc.bypass_change_detection();
     let en = en.bypass_change_detection();
-    for (i, t) in terms.into_iter().enumerate() {
+    for (&i, t) in rows.iter().zip(terms) {
+        let i = i as usize;
         if let Some((a, de)) = t {
             acc[i].a += a;
             en[i].de += de;

@@ -321,6 +321,7 @@ pub struct IsolationScratch {
 
 /// Accumulates damage (12), (13) from this step's plastic increment and invalidates the
 /// particles that reach D_c.
+#[allow(clippy::too_many_arguments)] // a system's parameters are its data
 pub fn damage(
     mut q: Query<(
         &Particle,

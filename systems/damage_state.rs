@@ -30,8 +30,9 @@ use crate::components::{Damage, Density, Kinematics, Particle, Stress};
 use crate::kernel::CubicSpline;
 use crate::particle_table;
 use crate::resources::{NeighborList, SimConfig};
-use crate::systems::neighbors::{PairRec, PairScratch, pack, pair_finish, pair_pass};
+use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active};
 use bevy_ecs::prelude::*;
+use rayon::prelude::*;
 
 /// The averaged state of one particle (row order of the particle table, this step).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -59,66 +60,95 @@ pub struct DamageState {
 /// Sums of one particle: Σ VW, Σ VW P, Σ VW τ (4), Σ VW ε_p, Σ VW Δε_p.
 type Sums = [f64; 8];
 
+/// What particle j brings to the sums of its neighbours, weighted by its volume:
+/// Vⱼ [1, P, τ_xx, τ_yy, τ_zz, τ_xy, ε_p, Δε_p] (one cache line per neighbour).
 #[inline(always)]
-fn weighted(vw: f64, p: f64, tau: &[f64; 4], eps_p: f64, dep: f64) -> Sums {
+fn record(vol: f64, p: f64, s: &Stress) -> Sums {
     [
-        vw,
-        vw * p,
-        vw * tau[0],
-        vw * tau[1],
-        vw * tau[2],
-        vw * tau[3],
-        vw * eps_p,
-        vw * dep,
+        vol,
+        vol * p,
+        vol * s.tau[0],
+        vol * s.tau[1],
+        vol * s.tau[2],
+        vol * s.tau[3],
+        vol * s.eps_p,
+        vol * s.dep,
     ]
 }
 
+#[inline(always)]
+fn add_weighted(a: &mut Sums, w: f64, q: &Sums) {
+    for c in 0..8 {
+        a[c] += w * q[c];
+    }
+}
+
 /// Averages pressure, deviatoric stress, plastic strain and its increment over the kernel.
+///
+/// With the averaging kernel equal to the SPH kernel (s = 1, the ECAP scenes) the pairs and
+/// their W are those the density pass kept inside the support this step (same body, both
+/// valid, positions unchanged since); otherwise the listed pairs are measured again.
 pub fn damage_state(
     mut q: Query<(&Kinematics, &Particle, &Density, &Stress, &Damage)>,
     nl: Res<NeighborList>,
     cfg: Res<SimConfig>,
     mut out: ResMut<DamageState>,
     mut scr: Local<PairScratch<Sums>>,
-    mut rec: Local<Vec<PairRec>>,
+    mut recs: Local<Vec<Sums>>,
 ) {
     let Some((kin, part, den, st, dmg)) = particle_table!(q) else {
         return;
     };
     let n = kin.len();
-    let k = CubicSpline::new(cfg.damage_smoothing);
-    let r2max = k.support2();
-    pack(kin, part, den, dmg, &mut rec);
-    let rec = &*rec;
-    pair_pass(
-        &nl,
-        n,
-        &mut scr,
-        |i| i,
-        |&i, j, _, ai, aj| {
-            let r2 = (rec[i].x - rec[j].x).length_squared();
-            // A pair with an invalid particle has a NaN distance (see `PairRec`); pairs
-            // across a bonded interface are left out (another material).
-            if r2 >= r2max || r2.is_nan() || part[i].body != part[j].body {
-                return;
+    recs.resize(n, [0.0; 8]);
+    recs.par_iter_mut().enumerate().for_each(|(i, r)| {
+        *r = record(part[i].mass / den[i].rho, den[i].p, &st[i]);
+    });
+    let recs = &*recs;
+    let same_kernel = cfg.damage_smoothing == cfg.kernel.h;
+    let k = if same_kernel {
+        cfg.kernel
+    } else {
+        CubicSpline::new(cfg.damage_smoothing)
+    };
+    if same_kernel && nl.active_fresh && nl.active_count.len() == n {
+        pair_pass_active(
+            &nl,
+            n,
+            &mut scr,
+            |i| i,
+            |&i, j, w, _, ai, aj| {
+                add_weighted(ai, w, &recs[j]);
+                add_weighted(aj, w, &recs[i]);
+            },
+        );
+    } else {
+        let r2max = k.support2();
+        // NaN for an invalid particle, so that its pairs fail the support test.
+        let x = |i: usize| {
+            if dmg[i].valid {
+                kin[i].x
+            } else {
+                glam::DVec2::NAN
             }
-            let w = k.w(r2.sqrt());
-            let (si, sj) = (&st[i], &st[j]);
-            let add = |a: &mut Sums, o: Sums| {
-                for c in 0..8 {
-                    a[c] += o[c];
+        };
+        pair_pass(
+            &nl,
+            n,
+            &mut scr,
+            |i| (i, x(i)),
+            |&(i, xi), j, _, ai, aj| {
+                let r2 = (xi - x(j)).length_squared();
+                // Pairs across a bonded interface are not listed here (another material).
+                if r2 >= r2max || r2.is_nan() || part[i].body != part[j].body {
+                    return;
                 }
-            };
-            add(
-                ai,
-                weighted(rec[j].vol * w, den[j].p, &sj.tau, sj.eps_p, sj.dep),
-            );
-            add(
-                aj,
-                weighted(rec[i].vol * w, den[i].p, &si.tau, si.eps_p, si.dep),
-            );
-        },
-    );
+                let w = k.w(r2.sqrt());
+                add_weighted(ai, w, &recs[j]);
+                add_weighted(aj, w, &recs[i]);
+            },
+        );
+    }
     out.rows.resize(n, AveragedState::default());
     let mut unit = vec![(); n];
     let w0 = k.w(0.0);
@@ -127,12 +157,8 @@ pub fn damage_state(
             *o = AveragedState::default();
             return;
         }
-        let s = &st[i];
-        let own = weighted(rec[i].vol * w0, den[i].p, &s.tau, s.eps_p, s.dep);
         let mut t = t;
-        for c in 0..8 {
-            t[c] += own[c];
-        }
+        add_weighted(&mut t, w0, &recs[i]);
         let inv = 1.0 / t[0];
         *o = AveragedState {
             p: t[1] * inv,

@@ -1065,6 +1065,13 @@ fn cockcroft_latham_and_cutoff_single_points() {
 /// at least fivefold inside the body, and a linear field is reproduced away from the surface.
 #[test]
 fn damage_state_averages_at_the_kernel_scale() {
+    // s = 1 takes the pairs and W the density pass kept; s = 0.7 measures the pairs again.
+    for s in [1.0, 0.7] {
+        damage_state_averages(s);
+    }
+}
+
+fn damage_state_averages(smoothing: f64) {
     use ecap_ecs::systems::damage_state::{DamageState, damage_state};
     let dx = 0.25e-3;
     let text = format!(
@@ -1073,7 +1080,7 @@ fn damage_state_averages_at_the_kernel_scale() {
     materials: {{ "mg": Library("pure_mg_cockcroft_latham") }},
     bodies: [ BodySpec(name: "b", material: "mg",
                        shape: Rectangle(min: (0.0, 0.0), max: (0.005, 0.005))) ],
-    numerics: Numerics(dx: {dx}, damage_smoothing: 1.0),
+    numerics: Numerics(dx: {dx}, damage_smoothing: {smoothing}),
     run: RunSpec(end_time: 1.0),
 )"#
     );
