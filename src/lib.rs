@@ -7,6 +7,8 @@ pub mod export;
 pub mod kernel;
 pub mod materials;
 pub mod measure;
+pub mod progress;
+pub mod render;
 pub mod resources;
 pub mod run;
 pub mod scene;
@@ -14,6 +16,7 @@ pub mod schedule;
 pub mod setup;
 pub mod shipped;
 mod table;
+pub mod vtk;
 
 #[path = "../systems/mod.rs"]
 pub mod systems;

@@ -549,6 +549,7 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     };
     if let Some(o) = &opts.out {
         write_boundaries(sim, &o.join("boundaries.parquet"))?;
+        crate::render::write_scene_json(o, &sc)?;
     }
     // With --profile: the cost over the run, one row per series row (see the README).
     let mut timeline = match (&opts.out, sim.world.get_resource::<schedule::SystemTimes>()) {
@@ -581,18 +582,14 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     };
     let mut sampler = measure::Sampler::new(&sc, &cols);
     let n = sim.particle_count();
-    let bar = if opts.progress {
-        let b = indicatif::ProgressBar::new(1000);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {wide_bar} {percent}% {msg}",
-            )
-            .expect("valid template"),
-        );
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    // The punch's whole stroke, when the run goes that far (else the bar shows the time).
+    let stroke_total = sc
+        .punch
+        .as_ref()
+        .filter(|p| end >= p.stroke_time() * (1.0 - 1e-9))
+        .map(|p| p.stroke);
+    let mut progress = crate::progress::Progress::new(opts.progress, end, stroke_total);
+    let mut ke_ie = None;
 
     let mut frame_no = 0usize;
     let mut next_frame = 0.0;
@@ -632,6 +629,7 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
                 if t > ramp && row[4] > 0.0 {
                     max_ke_ie = max_ke_ie.max(row[3] / row[4]);
                 }
+                ke_ie = (row[4] > 0.0).then(|| row[3] / row[4]);
                 if let Some(k) = punch_idx {
                     let b = &sim.world.resource::<Boundaries>().0[k];
                     let dir = b.motion.as_ref().map_or(DVec2::NEG_Y, |m| m.dir);
@@ -710,11 +708,21 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         steps_done += 1;
         if steps_done.is_multiple_of(64) {
             let c = sim.clock();
-            bar.set_position(((c.t / end) * 1000.0).min(1000.0) as u64);
-            bar.set_message(format!("step {} t={:.4e} s dt={:.2e} s", c.step, c.t, c.dt));
+            let stroke = punch_idx.map(|k| {
+                sim.world.resource::<Boundaries>().0[k]
+                    .displacement
+                    .length()
+            });
+            progress.update(&crate::progress::Status {
+                step: c.step,
+                t: c.t,
+                dt: c.dt,
+                stroke,
+                ke_ie,
+            });
         }
     }
-    bar.finish_and_clear();
+    progress.finish();
     let wall = start.elapsed().as_secs_f64();
     if let Some(s) = series {
         s.finish()?;
@@ -866,6 +874,11 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         let p = o.join("summary.json");
         std::fs::write(&p, serde_json::to_string_pretty(&summary)?)
             .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", p.display()))?;
+        // Maps, animations, curves and ParaView files from the written files, after the
+        // stepping; a failure to draw does not fail the run.
+        if let Err(e) = crate::render::after_run(o, &sc.output, opts.progress) {
+            eprintln!("warning: rendering the outputs of {}: {e:#}", o.display());
+        }
     }
     Ok(RunReport { summary, failure })
 }

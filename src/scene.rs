@@ -388,6 +388,39 @@ pub struct OutputSpec {
     /// Interval between time-series samples, s (`None`: every step).
     #[serde(default)]
     pub series_interval: Option<f64>,
+    /// Field maps (PNG, `DIR/maps/<field>_NNNNN.png`) rendered from the written frames after
+    /// the run: frame columns such as `eq_strain`, `damage`, `pressure`, `seq`, `body`, or
+    /// `speed` (see [`crate::render::MAP_FIELDS`]).
+    #[serde(default)]
+    pub maps: Vec<String>,
+    /// Which frames get maps (`Last` by default, `All`, or `Frames([0, 5])`).
+    #[serde(default)]
+    pub map_frames: MapFrames,
+    /// Zoom window of the maps and animations, (x0, x1, y0, y1) in m.
+    #[serde(default)]
+    pub map_window: Option<(f64, f64, f64, f64)>,
+    /// Fields animated over all frames (GIF, `DIR/maps/<field>.gif`).
+    #[serde(default)]
+    pub animations: Vec<String>,
+    /// Curves (PNG, `DIR/curves/`): strain and damage at the probes, punch force against
+    /// stroke, energies against time.
+    #[serde(default)]
+    pub curves: bool,
+    /// ParaView files (`DIR/vtk/frames.pvd` and a `.vtp` per frame).
+    #[serde(default)]
+    pub vtk: bool,
+}
+
+/// The frames that get maps ([`OutputSpec::maps`]).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MapFrames {
+    /// The last frame (the end of the run).
+    #[default]
+    Last,
+    /// Every frame.
+    All,
+    /// These frame numbers (those the run did not write are left out).
+    Frames(Vec<usize>),
 }
 
 /// The punch and its speed program (physics.md §3, quasi-static scaling).
@@ -808,6 +841,7 @@ fn validate(
     if let Some(si) = scene.output.series_interval {
         c.range("output.series_interval", si, 0.0, 1e6, false)?;
     }
+    check_output_renders(&c, &scene.output)?;
     if scene.bodies.is_empty() {
         return Err(c.fail("bodies", "[]", "at least one body"));
     }
@@ -977,6 +1011,36 @@ fn validate(
         }
     }
     Ok(materials)
+}
+
+/// The fields of `output.maps` and `output.animations` are frame fields; the window is a
+/// finite box.
+fn check_output_renders(c: &Checker, out: &OutputSpec) -> Result<(), SceneError> {
+    let names = crate::render::map_field_names();
+    for (key, list) in [
+        ("output.maps", &out.maps),
+        ("output.animations", &out.animations),
+    ] {
+        for (k, f) in list.iter().enumerate() {
+            if !names.contains(&f.as_str()) {
+                return Err(c.fail(
+                    &format!("{key}.{k}"),
+                    format!("{f:?}"),
+                    &format!("a frame field: {}", names.join(", ")),
+                ));
+            }
+        }
+    }
+    if let Some((x0, x1, y0, y1)) = out.map_window
+        && !([x0, x1, y0, y1].iter().all(|v| v.is_finite()) && x0 < x1 && y0 < y1)
+    {
+        return Err(c.fail(
+            "output.map_window",
+            format!("({x0}, {x1}, {y0}, {y1})"),
+            "(x0, x1, y0, y1) in m, finite, with x0 < x1 and y0 < y1",
+        ));
+    }
+    Ok(())
 }
 
 fn check_material(
