@@ -5,6 +5,7 @@ pub mod components;
 pub mod die;
 pub mod export;
 pub mod kernel;
+pub mod lanes;
 pub mod materials;
 pub mod measure;
 pub mod resources;

@@ -7,6 +7,7 @@ pub mod damage;
 pub mod density;
 pub mod diagnostics;
 pub mod integrate;
+pub mod lanes;
 pub mod momentum;
 pub mod neighbors;
 pub mod reorder;

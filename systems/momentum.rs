@@ -8,8 +8,8 @@
 //! (plane strain: τ:ε̇ = τ_xx ε̇_xx + τ_yy ε̇_yy + 2τ_xy ε̇_xy), zero for an invalid particle.
 //!
 //! **Decision (speed)**: the deviatoric work τ:ε̇/ρ is added where each particle's pair sums
-//! are read back, not by a system of its own. Until the twentieth session an `energy` system
-//! after the contact systems added it in a pass over every particle; the stress, strain rate
+//! are read back, not by a system of its own. An `energy` system after the contact systems
+//! used to add it in a pass over every particle; the stress, strain rate
 //! and density it read are the same there (nothing between them changes those), and
 //! `½ Σ + τ:ε̇/ρ` is the same single addition, so the results are the same bits. Measured in
 //! one process (`examples/from_frame fe_can.ron FRAME 2000 --ab ...`, 2 threads, fe_can's state
@@ -28,10 +28,13 @@
 //! viscosity term, needed by both (17) and (18), is computed once per pair, and each pair is
 //! visited once ([`crate::systems::neighbors::pair_pass`]): the bracket of (17) is symmetric
 //! and ∇ⱼWⱼᵢ = −∇ᵢWᵢⱼ, so j receives −mᵢ/mⱼ times i's force term, and the same energy term
-//! weighted by mᵢ. With `numerics.simd` (default, x86-64) the stored pairs go two at a time
-//! through SSE2 lanes ([`lanes`]; the decision and its measurement are in
-//! [`crate::systems::neighbors`]); the scalar [`pair_terms`] serves the rest (`simd: false`,
-//! other platforms, artificial-stress exponents other than 4, a lone momentum system).
+//! weighted by mᵢ. The pair equation ([`pair_terms`]) is written once over
+//! [`crate::lanes::Lane`]: with `numerics.simd` (default, x86-64) the stored pairs go two or
+//! four at a time through SSE2 or AVX lanes (the row driver [`crate::systems::lanes::row`],
+//! with `lanes.rs` beside this file loading a row's pairs into lanes; the decision and its
+//! measurement are in [`crate::systems::neighbors`]); one at a time (`f64`) serves the rest
+//! (`simd: false`, other platforms, artificial-stress exponents other than 4, a lone
+//! momentum system).
 //!
 //! **Decision (speed)**: the records are written by the constitutive pass
 //! ([`crate::systems::constitutive`], into [`MomentumRecords`]) while it has each row's new
@@ -73,15 +76,16 @@
 use crate::components::{
     Acceleration, Damage, Density, Energy, Kinematics, Material, Particle, StrainRate, Stress,
 };
+use crate::lanes::{Lane, Width};
 use crate::particle_table;
 use crate::resources::{NeighborList, SimClock, SimConfig};
-#[cfg(target_arch = "x86_64")]
-use crate::systems::neighbors::pair_pass_active_rows;
-use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active};
+use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active_rows};
 use bevy_ecs::change_detection::ContiguousRef;
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
+
+mod lanes;
 
 /// Monaghan viscosity Πᵢⱼ (zero for separating pairs).
 ///
@@ -98,13 +102,24 @@ use rayon::prelude::*;
 /// the values differ in the last bits only. Measured in one process, the old and new form
 /// alternating every 50 steps on the same evolving state (20 blocks each, fe_can from
 /// t = 2.2 ms, 2 threads; the median block): momentum pass 0.88–0.92× the time.
+///
+/// One pair per lane of `L`: vᵢⱼ and xᵢⱼ by their components, c̄ and ρ̄ of the pair.
 #[inline(always)]
-pub fn viscosity(vij: DVec2, xij: DVec2, h: f64, c: f64, rho: f64, alpha: f64, beta: f64) -> f64 {
-    let vx = vij.dot(xij);
-    let d = xij.length_squared() + 0.01 * h * h;
-    let hv = h * vx;
-    let pv = hv * (beta * hv - alpha * c * d) / (d * d * rho);
-    std::hint::select_unpredictable(vx < 0.0, pv, 0.0)
+pub fn viscosity<L: Lane>(
+    vij: [L; 2],
+    xij: [L; 2],
+    h: f64,
+    c: L,
+    rho: L,
+    alpha: f64,
+    beta: f64,
+) -> L {
+    let b = L::splat;
+    let vx = vij[0] * xij[0] + vij[1] * xij[1];
+    let d = xij[0] * xij[0] + xij[1] * xij[1] + b(0.01 * h * h);
+    let hv = b(h) * vx;
+    let pv = hv * (b(beta) * hv - b(alpha) * c * d) / (d * d * rho);
+    L::select(vx.lt(b(0.0)), pv, b(0.0))
 }
 
 /// What a particle contributes to its neighbours' momentum and energy sums.
@@ -273,9 +288,7 @@ pub fn momentum(
         beta: cfg.beta,
         inv_wdx: 1.0 / cfg.w_dx,
         art_n: cfg.art_n,
-        simd: cfg.simd,
-        avx2: cfg.avx2,
-        avx512: cfg.avx512,
+        width: Width::new(cfg.simd, cfg.avx2, cfg.avx512),
     };
     // powf costs tens of ns per pair; the usual n = 4 is two squarings.
     // The density pass of this step stored the kernel values; a schedule without it (or a
@@ -313,6 +326,7 @@ fn times(s: &[f64; 3], c: &[f64; 4]) -> [f64; 4] {
 }
 
 /// Constants of the momentum pair loop.
+#[derive(Clone, Copy)]
 struct PairConst {
     r2max: f64,
     h: f64,
@@ -320,29 +334,16 @@ struct PairConst {
     beta: f64,
     inv_wdx: f64,
     art_n: f64,
-    /// The stored pairs in SSE2 lanes ([`lanes`]).
-    #[cfg_attr(
-        not(target_arch = "x86_64"),
-        expect(dead_code, reason = "x86-64 lanes only")
-    )]
-    simd: bool,
-    /// The lanes four pairs at a time (AVX2, found on this processor at set-up).
-    #[cfg_attr(
-        not(target_arch = "x86_64"),
-        expect(dead_code, reason = "x86-64 lanes only")
-    )]
-    avx2: bool,
-    /// The four-lane rows compiled for AVX-512VL (found on this processor at set-up).
-    #[cfg_attr(
-        not(target_arch = "x86_64"),
-        expect(dead_code, reason = "x86-64 lanes only")
-    )]
-    avx512: bool,
+    /// How many stored pairs at a time ([`Width::new`] of `numerics.simd`, `avx2`,
+    /// `avx512`).
+    width: Width,
 }
 
 /// Per particle [a_x, a_y, Σ energy term] over its pairs: with `STORED`, the pairs inside the
 /// support that the density pass of this step kept, with their kernel values
-/// ([`pair_pass_active`], no distance test); otherwise every listed pair, through the kernel.
+/// ([`pair_pass_active_rows`], no distance test), `c.width` at a time where the artificial
+/// stress is off or has n = 4 (one at a time otherwise); without, every listed pair, through
+/// the kernel, one at a time.
 fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
     nl: &NeighborList,
     pd: &[PairData],
@@ -350,35 +351,27 @@ fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
     c: &PairConst,
     scr: &mut PairScratch<[f64; 3]>,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    if STORED && c.simd && (!ART || POW4) {
+    if STORED {
+        let width = match !ART || POW4 {
+            true => c.width,
+            false => Width::Scalar,
+        };
         pair_pass_active_rows(
             nl,
             pd.len(),
             scr,
             |i| &pd[i],
-            // SAFETY: `avx512` is set only where the processor was found to have AVX2,
-            // AVX-512F and AVX-512VL, `avx2` only where it has AVX2 (`SimConfig`); SSE2 is
-            // part of every x86-64 target.
-            |&di, row, ai, buf, lo| unsafe {
-                if c.avx512 {
-                    lanes::row4_evex::<ART>(di, pd, row, c, ai, buf, lo)
-                } else if c.avx2 {
-                    lanes::row4::<ART>(di, pd, row, c, ai, buf, lo)
-                } else {
-                    lanes::row::<ART>(di, pd, row, c, ai, buf, lo)
-                }
+            |&di, row, ai, buf, lo| {
+                let r = lanes::Row::<ART, POW4> {
+                    di: *di,
+                    pd,
+                    row,
+                    buf,
+                    lo,
+                    c: *c,
+                };
+                crate::systems::lanes::row(width, r, row.len(), ai)
             },
-        );
-        return;
-    }
-    if STORED {
-        pair_pass_active(
-            nl,
-            pd.len(),
-            scr,
-            |i| &pd[i],
-            |&di, j, w, f, ai, aj| pair_terms::<ART, POW4>(di, &pd[j], w, f, c, ai, aj),
         );
     } else {
         pair_pass(
@@ -393,374 +386,134 @@ fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
                     return;
                 }
                 let (w, f) = k.w_and_f(r2);
-                pair_terms::<ART, POW4>(di, dj, w, f, c, ai, aj)
+                pair_terms::<f64, ART, POW4>(
+                    &RecLanes::splat(di),
+                    &RecLanes::splat(dj),
+                    w,
+                    f,
+                    c,
+                    ai,
+                    std::slice::from_mut(aj),
+                    [0],
+                );
             },
         );
     }
 }
 
-/// The pair's terms of (17) and (18), added to both particles' sums.
-#[inline(always)]
-fn pair_terms<const ART: bool, const POW4: bool>(
-    di: &PairData,
-    dj: &PairData,
-    w: f64,
-    f: f64,
-    c: &PairConst,
-    ai: &mut [f64; 3],
-    aj: &mut [f64; 3],
-) {
-    let h = c.h;
-    {
-        let xij = di.x - dj.x;
-        let g = xij * f;
-        let mut sxx = di.s[0] + dj.s[0];
-        let mut sxy = di.s[1] + dj.s[1];
-        let mut syx = di.s[2] + dj.s[2];
-        let mut syy = di.s[3] + dj.s[3];
-        if ART {
-            let x = w * c.inv_wdx;
-            let f = if POW4 {
-                let x2 = x * x;
-                x2 * x2
-            } else {
-                x.powf(c.art_n)
-            };
-            sxx += f * (di.art[0] + dj.art[0]);
-            sxy += f * (di.art[1] + dj.art[1]);
-            syx += f * (di.art[2] + dj.art[2]);
-            syy += f * (di.art[3] + dj.art[3]);
+/// A particle's [`PairData`], one particle per lane of `L` (or one particle in every lane).
+#[derive(Clone, Copy)]
+struct RecLanes<L> {
+    s: [L; 4],
+    art: [L; 4],
+    rho: L,
+    c0: L,
+    mass: L,
+    p: L,
+    x: [L; 2],
+    v: [L; 2],
+}
+
+impl<L: Lane> RecLanes<L> {
+    /// `d` in every lane.
+    #[inline(always)]
+    fn splat(d: &PairData) -> Self {
+        let b = L::splat;
+        RecLanes {
+            s: [b(d.s[0]), b(d.s[1]), b(d.s[2]), b(d.s[3])],
+            art: [b(d.art[0]), b(d.art[1]), b(d.art[2]), b(d.art[3])],
+            rho: b(d.rho),
+            c0: b(d.c0),
+            mass: b(d.mass),
+            p: b(d.p),
+            x: [b(d.x.x), b(d.x.y)],
+            v: [b(d.v.x), b(d.v.y)],
         }
-        let vij = di.v - dj.v;
-        let pv = viscosity(
-            vij,
-            xij,
-            h,
-            0.5 * (di.c0 + dj.c0),
-            0.5 * (di.rho + dj.rho),
-            c.alpha,
-            c.beta,
-        );
-        sxx -= pv;
-        syy -= pv;
-        let fx = sxx * g.x + sxy * g.y;
-        let fy = syx * g.x + syy * g.y;
-        let e = (di.p + dj.p + pv) * vij.dot(g);
-        let (mi, mj) = (di.mass, dj.mass);
-        ai[0] += mj * fx;
-        ai[1] += mj * fy;
-        ai[2] += mj * e;
-        aj[0] -= mi * fx;
-        aj[1] -= mi * fy;
-        aj[2] += mi * e;
+    }
+
+    /// Record `d[l]` in lane `l`, 32 bytes at a time ([`Lane::gather`]); the artificial
+    /// stress only with `art`.
+    #[inline(always)]
+    fn gather(d: L::Per<&PairData>, art: bool) -> Self {
+        let g = L::per(|l| d[l].groups());
+        let [x, y, vx, vy] = L::gather(g, 3);
+        let [rho, c0, mass, p] = L::gather(g, 2);
+        RecLanes {
+            s: L::gather(g, 0),
+            art: match art {
+                true => L::gather(g, 1),
+                false => [L::splat(0.0); 4],
+            },
+            rho,
+            c0,
+            mass,
+            p,
+            x: [x, y],
+            v: [vx, vy],
+        }
     }
 }
 
-/// The stored-pair loop of [`pair_terms`] two pairs at a time, in the two f64 lanes of an
-/// SSE2 register (see the module doc).
-#[cfg(target_arch = "x86_64")]
-mod lanes {
-    use super::{PairConst, PairData, pair_terms};
-    use crate::kernel::x2::{add_to, gather2, hi};
-    use crate::resources::ActivePair;
-    use std::arch::x86_64::*;
-
-    /// [`pair_terms`] over one row's stored pairs (`ART`: with the artificial stress, n = 4):
-    /// pairs two by two, the odd last one by the scalar code. Each lane computes a pair's
-    /// terms with the scalar expressions; i's sums are kept per lane and added at the row's
-    /// end (the only change of order), j's are added pair by pair.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    pub fn row<const ART: bool>(
-        di: &PairData,
-        pd: &[PairData],
-        row: &[ActivePair],
-        c: &PairConst,
-        ai: &mut [f64; 3],
-        buf: &mut [[f64; 3]],
-        lo: usize,
-    ) {
-        rest_of_row::<ART>(di, pd, row, c, [_mm_setzero_pd(); 3], ai, buf, lo);
-    }
-
-    /// The rest of a row from the lane sums `acc` so far: its pairs two by two
-    /// ([`pairs2`]), i's lane sums added to `ai`, then the odd last pair (if any) by the
-    /// scalar code.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "the row's inputs, as the closure has them"
-    )]
-    fn rest_of_row<const ART: bool>(
-        di: &PairData,
-        pd: &[PairData],
-        rest: &[ActivePair],
-        c: &PairConst,
-        mut acc: [__m128d; 3],
-        ai: &mut [f64; 3],
-        buf: &mut [[f64; 3]],
-        lo: usize,
-    ) {
-        let n2 = rest.len() / 2 * 2;
-        let (pairs, tail) = rest.split_at(n2);
-        pairs2::<ART>(di, pd, pairs, c, &mut acc, buf, lo);
-        for k in 0..3 {
-            ai[k] += _mm_cvtsd_f64(acc[k]) + hi(acc[k]);
+/// The pair's terms of (17) and (18), one pair per lane of `L` (i the row's particle, j the
+/// lane's neighbour, W and (dW/dr)/r of the pair): i's added to `sum`, j's to `bj[j]`.
+///
+/// j's force terms go in as (−mᵢ)f: bⱼ − mᵢf is bⱼ + (−mᵢ)f to the bit.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the pair's inputs and both particles' sums"
+)]
+#[inline(always)]
+fn pair_terms<L: Lane, const ART: bool, const POW4: bool>(
+    di: &RecLanes<L>,
+    dj: &RecLanes<L>,
+    w: L,
+    f: L,
+    c: &PairConst,
+    sum: &mut [L::Sum; 3],
+    bj: &mut [[f64; 3]],
+    j: L::Per<usize>,
+) {
+    let b = L::splat;
+    let xij = [di.x[0] - dj.x[0], di.x[1] - dj.x[1]];
+    let (gx, gy) = (xij[0] * f, xij[1] * f);
+    // (Sᵢ + Sⱼ) + fⁿ(R̃ᵢ + R̃ⱼ), fⁿ = (W/W(dx))ⁿ, n = 4 as two squarings.
+    let fa = if ART {
+        let x = w * b(c.inv_wdx);
+        if POW4 {
+            let x2 = x * x;
+            x2 * x2
+        } else {
+            x.powf(c.art_n)
         }
-        for e in tail {
-            let j = e.j as usize;
-            pair_terms::<ART, true>(di, &pd[j], e.w, e.f, c, ai, &mut buf[j - lo]);
+    } else {
+        b(0.0)
+    };
+    let mut t = [b(0.0); 4];
+    for (k, tk) in t.iter_mut().enumerate() {
+        *tk = di.s[k] + dj.s[k];
+        if ART {
+            *tk = *tk + fa * (di.art[k] + dj.art[k]);
         }
     }
-
-    /// Defines `$name`, the body below compiled with the target features `$feat`: the
-    /// plain AVX2 build and the same rows for AVX-512VL (the EVEX encoding's 32 vector
-    /// registers, which spill less; the same instructions' arithmetic, the same bits).
-    macro_rules! four_lane_row {
-        ($(#[$m:meta])* $name:ident, $feat:literal) => {
-            $(#[$m])*
-            #[target_feature(enable = $feat)]
-            #[inline]
-            pub fn $name<const ART: bool>(
-                di: &PairData,
-                pd: &[PairData],
-                row: &[ActivePair],
-                c: &PairConst,
-                ai: &mut [f64; 3],
-                buf: &mut [[f64; 3]],
-                lo: usize,
-            ) {
-                use crate::kernel::x4::{gather, halves, lanes, unzip, zip};
-                let b = _mm256_set1_pd;
-                let (s0, s1, s2, s3) = (b(di.s[0]), b(di.s[1]), b(di.s[2]), b(di.s[3]));
-                let (r0, r1, r2, r3) = (b(di.art[0]), b(di.art[1]), b(di.art[2]), b(di.art[3]));
-                let (xi, yi, vxi, vyi) = (b(di.x.x), b(di.x.y), b(di.v.x), b(di.v.y));
-                let (rhoi, c0i, pi) = (b(di.rho), b(di.c0), b(di.p));
-                let half = b(0.5);
-                let h = b(c.h);
-                let eps = b(0.01 * c.h * c.h);
-                let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
-                // mᵢ and −mᵢ, for j's terms.
-                let (mi, nmi) = (b(di.mass), b(-di.mass));
-                let mut acc = [_mm_setzero_pd(); 3];
-                let n4 = row.len() / 4 * 4;
-                for e in row[..n4].chunks_exact(4) {
-                    let j = [
-                        e[0].j as usize,
-                        e[1].j as usize,
-                        e[2].j as usize,
-                        e[3].j as usize,
-                    ];
-                    // The neighbours' records, 32 bytes at a time, transposed into fields.
-                    let d = [
-                        pd[j[0]].groups(),
-                        pd[j[1]].groups(),
-                        pd[j[2]].groups(),
-                        pd[j[3]].groups(),
-                    ];
-                    let [xj, yj, vxj, vyj] = gather(d, 3);
-                    let [rhoj, c0j, mj, pj] = gather(d, 2);
-                    let sj = gather(d, 0);
-                    let aj = if ART {
-                        gather(d, 1)
-                    } else {
-                        [_mm256_setzero_pd(); 4]
-                    };
-                    let (w, f) = unzip([e[0].wf(), e[1].wf(), e[2].wf(), e[3].wf()]);
-                    let xx = _mm256_sub_pd(xi, xj);
-                    let xy = _mm256_sub_pd(yi, yj);
-                    let gx = _mm256_mul_pd(xx, f);
-                    let gy = _mm256_mul_pd(xy, f);
-                    let x = _mm256_mul_pd(w, iw);
-                    let x2 = _mm256_mul_pd(x, x);
-                    let f4 = _mm256_mul_pd(x2, x2);
-                    let t = |si: __m256d, k: usize, ri: __m256d| {
-                        let s = _mm256_add_pd(si, sj[k]);
-                        if ART {
-                            _mm256_add_pd(s, _mm256_mul_pd(f4, _mm256_add_pd(ri, aj[k])))
-                        } else {
-                            s
-                        }
-                    };
-                    let mut sxx = t(s0, 0, r0);
-                    let sxy = t(s1, 1, r1);
-                    let syx = t(s2, 2, r2);
-                    let mut syy = t(s3, 3, r3);
-                    let vx = _mm256_sub_pd(vxi, vxj);
-                    let vy = _mm256_sub_pd(vyi, vyj);
-                    let vdx = _mm256_add_pd(_mm256_mul_pd(vx, xx), _mm256_mul_pd(vy, xy));
-                    let dd = _mm256_add_pd(
-                        _mm256_add_pd(_mm256_mul_pd(xx, xx), _mm256_mul_pd(xy, xy)),
-                        eps,
-                    );
-                    let hv = _mm256_mul_pd(h, vdx);
-                    let cm = _mm256_mul_pd(half, _mm256_add_pd(c0i, c0j));
-                    let rm = _mm256_mul_pd(half, _mm256_add_pd(rhoi, rhoj));
-                    let num = _mm256_mul_pd(
-                        hv,
-                        _mm256_sub_pd(
-                            _mm256_mul_pd(beta, hv),
-                            _mm256_mul_pd(_mm256_mul_pd(alpha, cm), dd),
-                        ),
-                    );
-                    let pv = _mm256_div_pd(num, _mm256_mul_pd(_mm256_mul_pd(dd, dd), rm));
-                    let pv = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(vdx, _mm256_setzero_pd()), pv);
-                    sxx = _mm256_sub_pd(sxx, pv);
-                    syy = _mm256_sub_pd(syy, pv);
-                    let fx = _mm256_add_pd(_mm256_mul_pd(sxx, gx), _mm256_mul_pd(sxy, gy));
-                    let fy = _mm256_add_pd(_mm256_mul_pd(syx, gx), _mm256_mul_pd(syy, gy));
-                    let en = _mm256_mul_pd(
-                        _mm256_add_pd(_mm256_add_pd(pi, pj), pv),
-                        _mm256_add_pd(_mm256_mul_pd(vx, gx), _mm256_mul_pd(vy, gy)),
-                    );
-                    for (k, v) in [fx, fy, en].into_iter().enumerate() {
-                        let (l, u) = halves(_mm256_mul_pd(mj, v));
-                        acc[k] = _mm_add_pd(_mm_add_pd(acc[k], l), u);
-                    }
-                    // j's terms, −mᵢ f and +mᵢ e: bⱼ − mᵢf is bⱼ + (−mᵢ)f to the bit, so the force
-                    // goes in as one two-lane add per pair.
-                    let fxy = zip(_mm256_mul_pd(nmi, fx), _mm256_mul_pd(nmi, fy));
-                    let en = lanes(_mm256_mul_pd(mi, en));
-                    for l in 0..4 {
-                        let bj = &mut buf[j[l] - lo];
-                        // SAFETY: the buffer row holds three f64; the first two are added to.
-                        unsafe { add_to(bj.as_mut_ptr(), fxy[l]) };
-                        bj[2] += en[l];
-                    }
-                }
-                rest_of_row::<ART>(di, pd, &row[n4..], c, acc, ai, buf, lo);
-            }
-
-        };
-    }
-
-    four_lane_row!(
-        /// [`row`] over four pairs at a time in the lanes of an AVX register, then as [`row`]:
-        /// the same bits. Each lane computes its pair's terms with [`pairs2`]'s expressions, and
-        /// i's four lane sums are added into [`pairs2`]'s two, the lower half then the upper
-        /// (the order in which [`pairs2`] would have added those four pairs); j's are added pair
-        /// by pair.
-        ///
-        /// # Safety
-        /// The processor must have AVX2.
-        row4,
-        "avx2"
+    let [mut sxx, sxy, syx, mut syy] = t;
+    let vij = [di.v[0] - dj.v[0], di.v[1] - dj.v[1]];
+    let pv = viscosity(
+        vij,
+        xij,
+        c.h,
+        b(0.5) * (di.c0 + dj.c0),
+        b(0.5) * (di.rho + dj.rho),
+        c.alpha,
+        c.beta,
     );
-    four_lane_row!(
-        /// [`row4`] compiled for AVX-512VL: the same bits.
-        ///
-        /// # Safety
-        /// The processor must have AVX2, AVX-512F and AVX-512VL.
-        row4_evex,
-        "avx2,avx512f,avx512vl"
-    );
-
-    /// The pairs of `pairs` (an even number) two at a time, i's terms added to the lane sums
-    /// `acc`, j's to `buf`.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn pairs2<const ART: bool>(
-        di: &PairData,
-        pd: &[PairData],
-        pairs: &[ActivePair],
-        c: &PairConst,
-        acc: &mut [__m128d; 3],
-        buf: &mut [[f64; 3]],
-        lo: usize,
-    ) {
-        let b = _mm_set1_pd;
-        let (s0, s1, s2, s3) = (b(di.s[0]), b(di.s[1]), b(di.s[2]), b(di.s[3]));
-        let (r0, r1, r2, r3) = (b(di.art[0]), b(di.art[1]), b(di.art[2]), b(di.art[3]));
-        let (xi, yi, vxi, vyi) = (b(di.x.x), b(di.x.y), b(di.v.x), b(di.v.y));
-        let (rhoi, c0i, pi) = (b(di.rho), b(di.c0), b(di.p));
-        let half = b(0.5);
-        let h = b(c.h);
-        let eps = b(0.01 * c.h * c.h);
-        let (alpha, beta, iw) = (b(c.alpha), b(c.beta), b(c.inv_wdx));
-        let (mi, nmi) = (b(di.mass), b(-di.mass));
-        let [mut ax, mut ay, mut ae] = *acc;
-        for e in pairs.chunks_exact(2) {
-            let (j1, j2) = (e[0].j as usize, e[1].j as usize);
-            let (g1, g2) = (pd[j1].groups(), pd[j2].groups());
-            // The two neighbours' fields, 16 bytes of a record at a time.
-            // SAFETY: each pointer is to two consecutive f64 of a record.
-            let field = |g: usize, o: usize| unsafe {
-                gather2(g1[g].as_ptr().add(o), g2[g].as_ptr().add(o))
-            };
-            // SAFETY: as `field`, W and f of each stored pair.
-            let (w, f) = unsafe { gather2(e[0].wf().as_ptr(), e[1].wf().as_ptr()) };
-            let (xj, yj) = field(3, 0);
-            let (vxj, vyj) = field(3, 2);
-            let (rhoj, c0j) = field(2, 0);
-            let (mj, pj) = field(2, 2);
-            let (sj0, sj1) = field(0, 0);
-            let (sj2, sj3) = field(0, 2);
-            let sj = [sj0, sj1, sj2, sj3];
-            let aj = if ART {
-                let (a0, a1) = field(1, 0);
-                let (a2, a3) = field(1, 2);
-                [a0, a1, a2, a3]
-            } else {
-                [_mm_setzero_pd(); 4]
-            };
-            let xx = _mm_sub_pd(xi, xj);
-            let xy = _mm_sub_pd(yi, yj);
-            let gx = _mm_mul_pd(xx, f);
-            let gy = _mm_mul_pd(xy, f);
-            // (Sᵢ + Sⱼ) + fⁿ(R̃ᵢ + R̃ⱼ), fⁿ = (W/W(dx))⁴ as two squarings.
-            let x = _mm_mul_pd(w, iw);
-            let x2 = _mm_mul_pd(x, x);
-            let f4 = _mm_mul_pd(x2, x2);
-            let t = |si: __m128d, k: usize, ri: __m128d| {
-                let s = _mm_add_pd(si, sj[k]);
-                if ART {
-                    _mm_add_pd(s, _mm_mul_pd(f4, _mm_add_pd(ri, aj[k])))
-                } else {
-                    s
-                }
-            };
-            let mut sxx = t(s0, 0, r0);
-            let sxy = t(s1, 1, r1);
-            let syx = t(s2, 2, r2);
-            let mut syy = t(s3, 3, r3);
-            let vx = _mm_sub_pd(vxi, vxj);
-            let vy = _mm_sub_pd(vyi, vyj);
-            // Viscosity, as `super::viscosity`.
-            let vdx = _mm_add_pd(_mm_mul_pd(vx, xx), _mm_mul_pd(vy, xy));
-            let d = _mm_add_pd(_mm_add_pd(_mm_mul_pd(xx, xx), _mm_mul_pd(xy, xy)), eps);
-            let hv = _mm_mul_pd(h, vdx);
-            let cm = _mm_mul_pd(half, _mm_add_pd(c0i, c0j));
-            let rm = _mm_mul_pd(half, _mm_add_pd(rhoi, rhoj));
-            let num = _mm_mul_pd(
-                hv,
-                _mm_sub_pd(_mm_mul_pd(beta, hv), _mm_mul_pd(_mm_mul_pd(alpha, cm), d)),
-            );
-            let pv = _mm_div_pd(num, _mm_mul_pd(_mm_mul_pd(d, d), rm));
-            let pv = _mm_and_pd(_mm_cmplt_pd(vdx, _mm_setzero_pd()), pv);
-            sxx = _mm_sub_pd(sxx, pv);
-            syy = _mm_sub_pd(syy, pv);
-            let fx = _mm_add_pd(_mm_mul_pd(sxx, gx), _mm_mul_pd(sxy, gy));
-            let fy = _mm_add_pd(_mm_mul_pd(syx, gx), _mm_mul_pd(syy, gy));
-            let en = _mm_mul_pd(
-                _mm_add_pd(_mm_add_pd(pi, pj), pv),
-                _mm_add_pd(_mm_mul_pd(vx, gx), _mm_mul_pd(vy, gy)),
-            );
-            ax = _mm_add_pd(ax, _mm_mul_pd(mj, fx));
-            ay = _mm_add_pd(ay, _mm_mul_pd(mj, fy));
-            ae = _mm_add_pd(ae, _mm_mul_pd(mj, en));
-            // j's terms, as in [`row4`]: bⱼ + (−mᵢ)f as one two-lane add per pair.
-            let (nfx, nfy) = (_mm_mul_pd(nmi, fx), _mm_mul_pd(nmi, fy));
-            let en = _mm_mul_pd(mi, en);
-            let b1 = &mut buf[j1 - lo];
-            // SAFETY: the buffer row holds three f64; the first two are added to.
-            unsafe { add_to(b1.as_mut_ptr(), _mm_unpacklo_pd(nfx, nfy)) };
-            b1[2] += _mm_cvtsd_f64(en);
-            let b2 = &mut buf[j2 - lo];
-            // SAFETY: as for `b1`.
-            unsafe { add_to(b2.as_mut_ptr(), _mm_unpackhi_pd(nfx, nfy)) };
-            b2[2] += hi(en);
-        }
-        *acc = [ax, ay, ae];
-    }
+    sxx = sxx - pv;
+    syy = syy - pv;
+    let fx = sxx * gx + sxy * gy;
+    let fy = syx * gx + syy * gy;
+    let e = (di.p + dj.p + pv) * (vij[0] * gx + vij[1] * gy);
+    L::sum_add(&mut sum[0], dj.mass * fx);
+    L::sum_add(&mut sum[1], dj.mass * fy);
+    L::sum_add(&mut sum[2], dj.mass * e);
+    let nmi = -di.mass;
+    L::scatter_add([nmi * fx, nmi * fy, di.mass * e], bj, j, [true; 3]);
 }

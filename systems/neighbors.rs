@@ -43,7 +43,7 @@
 //! momentum 1.320×), on 1 thread 1.239×; from the start of the stroke 1.159× and 1.164×
 //! (density 1.09×: there the lattice makes the scalar piece test predictable, and the lanes
 //! compute both pieces). Earlier attempts with lanes of 4 or 8 gathered through arrays were
-//! no faster (ninth and sixth sessions, docs/performance-log.md).
+//! no faster (docs/performance-log.md).
 //!
 //! **Decision (speed): four pairs at a time where the processor has AVX2** (`numerics.avx2`,
 //! default on; found at run time, so the binary still runs on any x86-64). The same passes
@@ -61,11 +61,12 @@
 //! --ab numerics.avx2=false`, 2 threads, 20 blocks of 50 steps, median block, fe_can's state
 //! at t = 1.23 ms): whole step 1.107×, density pass 1.185×, momentum pass 1.144×.
 //!
-//! **Decision (speed): whole records in, whole sums out** (nineteenth session). The pair
+//! **Decision (speed): whole records in, whole sums out**. The pair
 //! records ([`PairRec`], `momentum::PairData`) are `repr(C)` groups of four f64, so the
 //! four-lane loops load each neighbour's group in one 32-byte load and transpose four of
-//! them into fields ([`crate::kernel::x4::gather`]), and the two-lane loops take 16 bytes of
-//! a record at a time ([`crate::kernel::x2::gather2`]); before, every field of every
+//! them into fields ([`crate::lanes::Lane::gather`] of [`crate::lanes::F64x4`]), and the
+//! two-lane loops take 16 bytes of a record at a time (the same of
+//! [`crate::lanes::F64x2`]); before, every field of every
 //! neighbour was inserted into its lane on its own (`quad`, `pair`). On the j side each
 //! pair's terms are multiplied in the lanes and added to j's sum by one 32- or 16-byte add
 //! per group of terms instead of one scalar multiply-add per term: bⱼ − mᵢx is
@@ -79,7 +80,18 @@
 //! 1; from the start of the stroke (four lanes only, before the two-lane loops had it)
 //! 1.038×.
 //!
-//! SPH pairs are only formed within one body and between valid particles (physics.md §2.1);
+//! **Decision (clarity): each pair equation written once.** The lanes are types with the
+//! arithmetic operators ([`crate::lanes::Lane`]: `f64`, [`crate::lanes::F64x2`] over SSE2,
+//! [`crate::lanes::F64x4`] over AVX, no fused multiply-add), the density and momentum pair
+//! equations and the spline are generic over them, and one row driver
+//! ([`crate::systems::lanes::row`]) runs a pass's equation four, two and one pair at a time
+//! as above. Before, each equation was written three times in nested intrinsics (scalar,
+//! two lanes, four lanes) and the spline six times. Each generic expression keeps the
+//! operation order of the form it replaced, so the runs are the same bits (every shipped
+//! scene, 30,000 steps, and `numerics.simd = false`, `numerics.avx2 = false`: frames,
+//! series, boundaries and summary byte-equal with the build before).
+//!
+//! SPH pairs are only formed within one body and between valid particles (docs/physics.md §2.1);
 //! each particle also lists the boundary particles within the list radius for the penalty
 //! contact, the valid particles of other bodies for body contact, and the repulsion
 //! candidates of [`crate::systems::repulsion`] (invalid particles near a valid one, every
@@ -725,9 +737,11 @@ where
 /// [`pair_pass`] over the pairs inside the kernel support, which it also keeps: for each row,
 /// `dist2(&pre_i, j)` gives every listed pair's squared distance and the pairs with
 /// r² < `r2max` are compacted into the row's slots of `nl.active` (a store and a conditional
-/// increment, no branch); then `pair(&pre_i, j, r², sum_i, sum_j)` adds the contributions
-/// of each kept pair and returns (W, (dW/dr)/r), stored with it for [`pair_pass_active`]
-/// (row `i` from `start[i]`, `active_count[i]` entries, in list order).
+/// increment, no branch); then `row(&pre_i, kept, sum_i, buf, lo)` takes the row's kept
+/// pairs at once (for the row driver, [`crate::systems::lanes::row`], which takes them
+/// several at a time): `kept` holds them with r² in `w`, to be replaced by W and (dW/dr)/r
+/// and stored for [`pair_pass_active_rows`] (row `i` from `start[i]`, `active_count[i]`
+/// entries, in list order), and particle `j`'s sum is `buf[j - lo]`.
 ///
 /// **Decision (speed)**: the momentum pass then visits only the pairs inside the support:
 /// 73 % of the list in the fe_can lattice, 80 % late in the stroke (the rest is the skin),
@@ -741,36 +755,8 @@ where
 /// pass 1.22–1.29 → 1.06–1.10 ms per step, bit-identical.
 /// Tried and not kept, the same way: the skin's pairs through the full arithmetic with
 /// W = ∇W = 0 and no branch (`std::hint::select_unpredictable`): 1.13× the density pass's
-/// time (a fifth more pairs at full cost; an earlier session's form of it, 1.26×); the
+/// time (a fifth more pairs at full cost; an earlier form of it, 1.26×); the
 /// spline's two pieces both computed and one selected, after the compaction: 1.24×.
-pub fn pair_pass_compact<T, I, P, D, F>(
-    nl: &mut NeighborList,
-    n: usize,
-    scr: &mut PairScratch<T>,
-    pre: P,
-    r2max: f64,
-    dist2: D,
-    pair: F,
-) where
-    T: Accum,
-    P: Fn(usize) -> I + Sync,
-    D: Fn(&I, usize) -> f64 + Sync,
-    F: Fn(&I, usize, f64, &mut T, &mut T) -> (f64, f64) + Sync,
-{
-    pair_pass_compact_rows(nl, n, scr, pre, r2max, dist2, |d, kept, a, buf, lo| {
-        for e in kept {
-            let j = e.j as usize;
-            let (w, f) = pair(d, j, e.w, a, &mut buf[j - lo]);
-            e.w = w;
-            e.f = f;
-        }
-    });
-}
-
-/// [`pair_pass_compact`] with each row's kept pairs handed over at once, for loops that take
-/// them several at a time: `row(&pre_i, kept, sum_i, buf, lo)`, where `kept` holds the row's
-/// pairs inside the support with r² in `w`, to be replaced by W and (dW/dr)/r, and
-/// particle `j`'s sum is `buf[j - lo]`.
 pub fn pair_pass_compact_rows<T, I, P, D, F>(
     nl: &mut NeighborList,
     n: usize,
@@ -817,30 +803,9 @@ pub fn pair_pass_compact_rows<T, I, P, D, F>(
     nl.active_fresh = true;
 }
 
-/// Visits the pairs that the last [`pair_pass_compact`] found inside the support, each once:
-/// `pair(&pre_i, j, w, f, sum_i, sum_j)` with W and (dW/dr)/r of the pair.
-pub fn pair_pass_active<T, I, P, F>(
-    nl: &NeighborList,
-    n: usize,
-    scr: &mut PairScratch<T>,
-    pre: P,
-    pair: F,
-) where
-    T: Accum,
-    P: Fn(usize) -> I + Sync,
-    F: Fn(&I, usize, f64, f64, &mut T, &mut T) + Sync,
-{
-    pair_pass_active_rows(nl, n, scr, pre, |d, kept, a, buf, lo| {
-        for e in kept {
-            let j = e.j as usize;
-            pair(d, j, e.w, e.f, a, &mut buf[j - lo]);
-        }
-    });
-}
-
-/// [`pair_pass_active`] with each row's kept pairs handed over at once, for loops that take
-/// them several at a time: `row(&pre_i, kept, sum_i, buf, lo)`, particle `j`'s sum being
-/// `buf[j - lo]`.
+/// Visits the pairs that the last [`pair_pass_compact_rows`] found inside the support, each
+/// once, a row at a time: `row(&pre_i, kept, sum_i, buf, lo)` with the row's kept pairs and
+/// their W and (dW/dr)/r, particle `j`'s sum being `buf[j - lo]`.
 pub fn pair_pass_active_rows<T, I, P, F>(
     nl: &NeighborList,
     n: usize,
