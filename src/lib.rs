@@ -6,6 +6,7 @@ pub mod cracks;
 pub mod die;
 pub mod export;
 pub mod kernel;
+pub mod lanes;
 pub mod materials;
 pub mod measure;
 pub mod progress;

@@ -216,8 +216,8 @@ pub fn bonded_forces(
                     }
                 }
                 let pv = viscosity(
-                    vij,
-                    xij,
+                    [vij.x, vij.y],
+                    [xij.x, xij.y],
                     h,
                     0.5 * (mat[i].c0 + mat[j].c0),
                     0.5 * (rhoi + rhoj),

@@ -30,7 +30,7 @@ use crate::components::{Damage, Density, Kinematics, Particle, Stress};
 use crate::kernel::CubicSpline;
 use crate::particle_table;
 use crate::resources::{NeighborList, SimConfig};
-use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active};
+use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active_rows};
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 
@@ -112,14 +112,17 @@ pub fn damage_state(
         CubicSpline::new(cfg.damage_smoothing)
     };
     if same_kernel && nl.active_fresh && nl.active_count.len() == n {
-        pair_pass_active(
+        pair_pass_active_rows(
             &nl,
             n,
             &mut scr,
             |i| i,
-            |&i, j, w, _, ai, aj| {
-                add_weighted(ai, w, &recs[j]);
-                add_weighted(aj, w, &recs[i]);
+            |&i, kept, ai, buf, lo| {
+                for e in kept {
+                    let j = e.j as usize;
+                    add_weighted(ai, e.w, &recs[j]);
+                    add_weighted(&mut buf[j - lo], e.w, &recs[i]);
+                }
             },
         );
     } else {

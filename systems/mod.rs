@@ -9,6 +9,7 @@ pub mod damage_state;
 pub mod density;
 pub mod diagnostics;
 pub mod integrate;
+pub mod lanes;
 pub mod momentum;
 pub mod neighbors;
 pub mod reorder;

@@ -667,43 +667,22 @@ where
 /// [`pair_pass`] over the pairs inside the kernel support, which it also keeps: for each row,
 /// `dist2(&pre_i, j)` gives every listed pair's squared distance and the pairs with
 /// r² < `r2max` are compacted into the row's slots of `nl.active` (a store and a conditional
-/// increment, no branch); then `pair(&pre_i, j, r², sum_i, sum_j)` adds the contributions
-/// of each kept pair and returns (W, (dW/dr)/r), stored with it for [`pair_pass_active`]
-/// (row `i` from `start[i]`, `active_count[i]` entries, in list order).
+/// increment, no branch); then `row(&pre_i, kept, sum_i, buf, lo)` takes the row's kept
+/// pairs at once (for the row driver, [`crate::systems::lanes::row`], which takes them
+/// several at a time): `kept` holds them with r² in `w`, to be replaced by W and (dW/dr)/r
+/// and stored for [`pair_pass_active_rows`] (row `i` from `start[i]`, `active_count[i]`
+/// entries, in list order), and particle `j`'s sum is `buf[j - lo]`.
 ///
 /// The momentum pass then visits only the pairs inside the support (73–80 % of the list; the
 /// rest is the skin), in the same order, with no distance branch. Each row is compacted first
 /// and then computed, rather than testing each pair's distance in the arithmetic loop: once
 /// the lattice is sheared, which listed pairs are in the skin is as good as random and that
 /// branch mispredicts. See `docs/decisions/0003-pair-passes-keep-the-pairs-inside-the-support.md`.
-pub fn pair_pass_compact<T, I, P, D, F>(
-    nl: &mut NeighborList,
-    n: usize,
-    scr: &mut PairScratch<T>,
-    pre: P,
-    r2max: f64,
-    dist2: D,
-    pair: F,
-) where
-    T: Accum,
-    P: Fn(usize) -> I + Sync,
-    D: Fn(&I, usize) -> f64 + Sync,
-    F: Fn(&I, usize, f64, &mut T, &mut T) -> (f64, f64) + Sync,
-{
-    pair_pass_compact_rows(nl, n, scr, pre, r2max, dist2, |d, kept, a, buf, lo| {
-        for e in kept {
-            let j = e.j as usize;
-            let (w, f) = pair(d, j, e.w, a, &mut buf[j - lo]);
-            e.w = w;
-            e.f = f;
-        }
-    });
-}
-
-/// [`pair_pass_compact`] with each row's kept pairs handed over at once, for loops that take
-/// them several at a time: `row(&pre_i, kept, sum_i, buf, lo)`, where `kept` holds the row's
-/// pairs inside the support with r² in `w`, to be replaced by W and (dW/dr)/r, and
-/// particle `j`'s sum is `buf[j - lo]`.
+///
+/// Each row's kept pairs are handed over at once, for loops that take them several at a
+/// time: `row(&pre_i, kept, sum_i, buf, lo)`, where `kept` holds the row's pairs inside the
+/// support with r² in `w`, to be replaced by W and (dW/dr)/r, and particle `j`'s sum is
+/// `buf[j - lo]`.
 pub fn pair_pass_compact_rows<T, I, P, D, F>(
     nl: &mut NeighborList,
     n: usize,
@@ -750,30 +729,9 @@ pub fn pair_pass_compact_rows<T, I, P, D, F>(
     nl.active_fresh = true;
 }
 
-/// Visits the pairs that the last [`pair_pass_compact`] found inside the support, each once:
-/// `pair(&pre_i, j, w, f, sum_i, sum_j)` with W and (dW/dr)/r of the pair.
-pub fn pair_pass_active<T, I, P, F>(
-    nl: &NeighborList,
-    n: usize,
-    scr: &mut PairScratch<T>,
-    pre: P,
-    pair: F,
-) where
-    T: Accum,
-    P: Fn(usize) -> I + Sync,
-    F: Fn(&I, usize, f64, f64, &mut T, &mut T) + Sync,
-{
-    pair_pass_active_rows(nl, n, scr, pre, |d, kept, a, buf, lo| {
-        for e in kept {
-            let j = e.j as usize;
-            pair(d, j, e.w, e.f, a, &mut buf[j - lo]);
-        }
-    });
-}
-
-/// [`pair_pass_active`] with each row's kept pairs handed over at once, for loops that take
-/// them several at a time: `row(&pre_i, kept, sum_i, buf, lo)`, particle `j`'s sum being
-/// `buf[j - lo]`.
+/// Visits the pairs that the last [`pair_pass_compact_rows`] found inside the support, each
+/// once, a row at a time: `row(&pre_i, kept, sum_i, buf, lo)` with the row's kept pairs and
+/// their W and (dW/dr)/r, particle `j`'s sum being `buf[j - lo]`.
 pub fn pair_pass_active_rows<T, I, P, F>(
     nl: &NeighborList,
     n: usize,
