@@ -56,6 +56,34 @@ impl InterfaceRows {
     }
 }
 
+/// Visits row `i`'s pairs across the interface inside the kernel support (both valid):
+/// `pair(j, xᵢⱼ, vᵢⱼ, W, (dW/dr)/r)`. Returns whether there was one.
+#[inline(always)]
+fn cross_pairs(
+    i: usize,
+    nl: &NeighborList,
+    kin: &[Kinematics],
+    dmg: &[Damage],
+    k: crate::kernel::CubicSpline,
+    mut pair: impl FnMut(usize, DVec2, DVec2, f64, f64),
+) -> bool {
+    let r2max = k.support2();
+    let (xi, vi) = (kin[i].x, kin[i].v);
+    let mut any = false;
+    for &j in nl.cross(i) {
+        let j = j as usize;
+        let xij = xi - kin[j].x;
+        let r2 = xij.length_squared();
+        if !dmg[j].valid || r2 >= r2max {
+            continue;
+        }
+        any = true;
+        let (w, f) = k.w_and_f(r2);
+        pair(j, xij, vi - kin[j].v, w, f);
+    }
+    any
+}
+
 /// The interface terms of the velocity gradient and the continuity equation.
 pub fn bonded_rates(
     mut q: Query<(
@@ -79,7 +107,6 @@ pub fn bonded_rates(
     }
     let rows = rows.of(&nl);
     let k = cfg.kernel;
-    let r2max = k.support2();
     let dt = clock.dt_prev;
     // Per row: the cross-pair velocity gradient (row-major) and Σ Vⱼ vᵢⱼ·∇ᵢWᵢⱼ.
     let sums: Vec<Option<([f64; 4], f64)>> = rows
@@ -89,28 +116,17 @@ pub fn bonded_rates(
             if !dmg[i].valid || nl.cross(i).is_empty() {
                 return None;
             }
-            let (xi, vi) = (kin[i].x, kin[i].v);
             let mut l = [0.0; 4];
             let mut div = 0.0;
-            let mut any = false;
-            for &j in nl.cross(i) {
-                let j = j as usize;
-                let xij = xi - kin[j].x;
-                let r2 = xij.length_squared();
-                if !dmg[j].valid || r2 >= r2max {
-                    continue;
-                }
-                any = true;
-                let (_, f) = k.w_and_f(r2);
+            let any = cross_pairs(i, &nl, kin, dmg, k, |j, xij, vij, _, f| {
                 let g = xij * f;
-                let vij = vi - kin[j].v;
                 let vol = part[j].mass / den[j].rho;
                 l[0] -= vol * vij.x * g.x;
                 l[1] -= vol * vij.x * g.y;
                 l[2] -= vol * vij.y * g.x;
                 l[3] -= vol * vij.y * g.y;
                 div += vol * vij.dot(g);
-            }
+            });
             any.then_some((l, div))
         })
         .collect();
@@ -159,7 +175,6 @@ pub fn bonded_forces(
     }
     let rows = rows.of(&nl);
     let k = cfg.kernel;
-    let r2max = k.support2();
     let h = k.h;
     let art = cfg.art_eps > 0.0;
     let inv_wdx = 1.0 / cfg.w_dx;
@@ -179,22 +194,12 @@ pub fn bonded_forces(
             if !dmg[i].valid || nl.cross(i).is_empty() {
                 return None;
             }
-            let (xi, vi, rhoi) = (kin[i].x, kin[i].v, den[i].rho);
+            let rhoi = den[i].rho;
             let (si, ri) = (sigma(i), r_of(i));
             let mut a = DVec2::ZERO;
             let mut de = 0.0;
-            let mut any = false;
-            for &j in nl.cross(i) {
-                let j = j as usize;
-                let xij = xi - kin[j].x;
-                let r2 = xij.length_squared();
-                if !dmg[j].valid || r2 >= r2max {
-                    continue;
-                }
-                any = true;
-                let (w, f) = k.w_and_f(r2);
+            let any = cross_pairs(i, &nl, kin, dmg, k, |j, xij, vij, w, f| {
                 let g = xij * f;
-                let vij = vi - kin[j].v;
                 let rhoj = den[j].rho;
                 let inv = 1.0 / (rhoi * rhoj);
                 let sj = sigma(j);
@@ -229,7 +234,7 @@ pub fn bonded_forces(
                 let mj = part[j].mass;
                 a += mj * DVec2::new(s[0] * g.x + s[1] * g.y, s[2] * g.x + s[3] * g.y);
                 de += 0.5 * mj * ((den[i].p + den[j].p) * inv + pv) * vij.dot(g);
-            }
+            });
             any.then_some((a, de))
         })
         .collect();
