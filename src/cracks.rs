@@ -255,7 +255,7 @@ mod tests {
         assert_eq!(c[0].start.as_ref().map(|s| s.at_free_surface), Some(true));
         assert_eq!(c[1].particles, 4);
         assert!((c[1].length_m - 3.0 * dx).abs() < 1e-12);
-        assert_eq!(c[1].start.as_ref().map(|s| s.time), Some(5e-6));
+        assert_eq!(c[1].start.as_ref().map(|s| s.time), Some(5.0 * 1e-6));
         // Angles against a 45° plane: 0° and 45°.
         let (axis0, _) = principal_extent(&x[0..5]);
         let (axis1, _) = principal_extent(&x[5..9]);

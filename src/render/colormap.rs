@@ -208,12 +208,16 @@ mod tests {
 
     #[test]
     fn ticks_are_nice() {
-        assert_eq!(nice_ticks(0.0, 1.0, 5), vec![0.0, 0.2, 0.4, 0.6, 0.8, 1.0]);
+        let t = nice_ticks(0.0, 1.0, 5);
+        let want = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
+        assert_eq!(t.len(), want.len(), "{t:?}");
+        for (a, b) in t.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{t:?}");
+        }
+        // A symmetric range: 0 is a tick, the ticks are symmetric, inside the range, spaced by
+        // a step of the 1–2–2.5–5 family (620/6 = 103 → 200).
         let t = nice_ticks(-310.0, 310.0, 6);
-        assert!(
-            t.contains(&0.0) && t.contains(&-300.0) && t.contains(&300.0),
-            "{t:?}"
-        );
+        assert_eq!(t, vec![-200.0, 0.0, 200.0], "{t:?}");
         assert_eq!(format_tick(0.25, 0.25), "0.25");
         assert_eq!(format_tick(-100.0, 100.0), "−100");
         assert_eq!(axis_label(&-10.0), "−10");
