@@ -52,7 +52,7 @@ fn shipped_name_resolves_past_a_directory_of_that_name() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(
-        text.contains("body_contact") && text.contains("damage"),
+        text.contains("bonded_forces") && text.contains("damage"),
         "{text}"
     );
 }
