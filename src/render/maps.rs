@@ -66,6 +66,13 @@ pub struct Scenery {
     pub dx: Option<f64>,
     /// The time series (for the stroke at a frame's time).
     pub series: Option<Table>,
+    /// The probes of `summary.json` (name, x, y in m; radius in m), sampled from the final
+    /// state: drawn on the last frame.
+    pub probes: Vec<(String, DVec2)>,
+    /// The probes' radius, m.
+    pub probe_radius: Option<f64>,
+    /// The last frame's number.
+    pub last_frame: Option<usize>,
 }
 
 impl Scenery {
@@ -79,6 +86,23 @@ impl Scenery {
             series: rd.series()?,
             ..Default::default()
         };
+        if let Ok(Some(sum)) = rd.summary()
+            && let Some(list) = sum.get("probes").and_then(|p| p.as_array())
+        {
+            for p in list {
+                if let (Some(n), Some(x), Some(y)) = (
+                    p.get("name").and_then(|v| v.as_str()),
+                    p.get("x").and_then(|v| v.as_f64()),
+                    p.get("y").and_then(|v| v.as_f64()),
+                ) {
+                    s.probes.push((n.to_string(), DVec2::new(x, y)));
+                }
+            }
+        }
+        s.probe_radius = rd
+            .scene()
+            .and_then(|sc| sc.get("probes")?.get("radius")?.as_f64());
+        s.last_frame = rd.frames.last().map(|f| f.number);
         if let Some(b) = rd.boundaries()
             && let (Some(ColumnData::Str(names)), Some(x), Some(y)) = (
                 b.column("boundary").map(|c| &c.data),
@@ -194,8 +218,11 @@ pub fn auto_range(f: &FieldData, valid: &[bool]) -> (f64, f64) {
     };
     if hi > lo {
         (lo, hi)
+    } else if lo == 0.0 {
+        // A field that is still zero everywhere (the strain before the corner): the low end.
+        (0.0, 1.0)
     } else {
-        let d = if lo.abs() > 0.0 { 0.01 * lo.abs() } else { 1.0 };
+        let d = 0.01 * lo.abs();
         (lo - d, hi + d)
     }
 }
@@ -490,13 +517,19 @@ fn draw(
             )
             .map_err(perr)?;
         // Invalid particles: black crosses.
-        let cross = (r_px * 1.2).max(3.0).round() as i32;
+        let cross = (r_px * 0.75).max(2.5).round() as i32;
         let n_invalid = p.valid.iter().filter(|v| !**v).count();
         chart
             .draw_series(
                 (0..p.pos.len())
                     .filter(|&i| !p.valid[i] && inside(p.pos[i]))
-                    .map(|i| Cross::new(mm(p.pos[i]), cross, BLACK.stroke_width(2))),
+                    .map(|i| {
+                        Cross::new(
+                            mm(p.pos[i]),
+                            cross,
+                            BLACK.stroke_width(1 + u32::from(cross > 4)),
+                        )
+                    }),
             )
             .map_err(perr)?;
         // Die walls.
@@ -530,6 +563,36 @@ fn draw(
                     .draw_series(std::iter::once(Rectangle::new(
                         [mm(lo), mm(hi)],
                         RGBColor(60, 60, 60).stroke_width(2),
+                    )))
+                    .map_err(perr)?;
+            }
+        }
+        // The probes P1–P9 where summary.json sampled them: on the final state only.
+        if sc.last_frame == Some(p.frame.number) {
+            let pr = (sc.probe_radius.unwrap_or(dx) * scale).max(4.0).round() as i32;
+            for (name, q) in sc.probes.iter().filter(|(_, q)| inside(*q)) {
+                chart
+                    .draw_series(std::iter::once(Circle::new(
+                        mm(*q),
+                        pr,
+                        WHITE.stroke_width(3),
+                    )))
+                    .map_err(perr)?;
+                chart
+                    .draw_series(std::iter::once(Circle::new(
+                        mm(*q),
+                        pr,
+                        BLACK.stroke_width(1),
+                    )))
+                    .map_err(perr)?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        name.clone(),
+                        mm(*q + DVec2::new(0.0, (pr as f64 + 3.0) / scale)),
+                        ("sans-serif", 13)
+                            .into_font()
+                            .color(&BLACK)
+                            .pos(Pos::new(HPos::Center, VPos::Bottom)),
                     )))
                     .map_err(perr)?;
             }
@@ -683,7 +746,7 @@ fn draw_bar(
         });
         let mut y = by1 + 24;
         if mn.is_finite() {
-            for (k, v) in [("max", mx), ("min", mn)] {
+            for (k, v) in [("max (valid)", mx), ("min (valid)", mn)] {
                 area.draw(&Text::new(
                     format!("{k} {}", short(v)),
                     (0, y),
