@@ -45,9 +45,11 @@ pub struct SimConfig {
     /// Smoothing length of the damage laws' averaged stress state, m (0: each particle's
     /// own; `numerics.damage_smoothing` × h).
     pub damage_smoothing: f64,
-    /// Damage softens the yield stress and failed particles become invalid
-    /// (`numerics.damage_coupling` = `Coupled`); false: damage is an indicator only.
+    /// Particles whose D reaches D_c become invalid (`numerics.damage_coupling` = `Coupled` or
+    /// `Erosion`); false: damage is an indicator only.
     pub damage_coupled: bool,
+    /// D softens the yield stress (`numerics.damage_coupling = Coupled`).
+    pub damage_softens: bool,
     /// Kernel-gradient correction of the velocity gradient (strain rate and spin) and of the
     /// stress term of the momentum equation.
     pub gradient_correction: bool,

@@ -253,6 +253,24 @@ pub enum DamageCoupling {
     /// invalid, so D may pass D_c; the flow is that of the scene without a damage law, and
     /// the schedule has no repulsion system.
     Uncoupled,
+    /// Failure without softening: D accumulates as an indicator that leaves the yield stress
+    /// whole, and a particle whose D reaches D_c becomes invalid and is pushed away by the
+    /// repulsion, as in `Coupled`. This is how a fracture criterion (Cockcroft–Latham, a
+    /// triaxiality cut-off) is calibrated and used: on a test whose flow curve it does not
+    /// change, with the failed material removed (DEFORM's element deletion, LS-DYNA's
+    /// `*MAT_ADD_EROSION`).
+    Erosion,
+}
+
+impl DamageCoupling {
+    /// Particles fail (become invalid) when D reaches D_c.
+    pub fn invalidates(self) -> bool {
+        matches!(self, Self::Coupled | Self::Erosion)
+    }
+    /// D softens the yield stress ((1 − D)·Y, the paper's (9)).
+    pub fn softens(self) -> bool {
+        self == Self::Coupled
+    }
 }
 
 /// Numerical parameters.

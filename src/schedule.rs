@@ -183,7 +183,7 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         })
         .map(|(name, _)| name.as_str())
         .collect();
-    let coupled = sc.numerics.damage_coupling == crate::scene::DamageCoupling::Coupled;
+    let coupled = sc.numerics.damage_coupling.invalidates();
     if !damaged.is_empty() && sc.numerics.damage_smoothing > 0.0 {
         v.push(PlannedSystem {
             name: "damage_state",
@@ -198,7 +198,11 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         v.push(PlannedSystem {
             name: "damage",
             set: SphSet::Damage,
-            reason: Some(if coupled {
+            reason: Some(if sc.numerics.damage_coupling == crate::scene::DamageCoupling::Erosion {
+                format!(
+                    "damage law in materials {damaged:?}, eroding (numerics.damage_coupling): failure at D_c without softening"
+                )
+            } else if coupled {
                 format!("damage law in materials {damaged:?}")
             } else {
                 format!(

@@ -137,7 +137,7 @@ pub fn constitutive(
     let n = st.len();
     let inv_s = 1.0 / cfg.time_scale;
     let art_eps = cfg.art_eps;
-    let coupled = cfg.damage_coupled;
+    let softens = cfg.damage_softens;
     let dt = clock.dt_prev;
     // Per material: the smallest yield stress an intact particle can have, A·(1 − T*ᵐ) (the
     // hardening and rate factors are ≥ A and ≥ 1); a trial stress at or below (1 − D) times
@@ -172,8 +172,9 @@ pub fn constitutive(
         s.eps_rate = equivalent_rate(&sr[i].d) * inv_s;
         s.dep = 0.0;
         s.seq = von_mises(&s.tau);
-        // Uncoupled damage (`numerics.damage_coupling`) is an indicator: it does not soften.
-        let d = if coupled { dmg[i].d } else { 0.0 };
+        // Only coupled damage (`numerics.damage_coupling`) softens; uncoupled damage is an
+        // indicator and eroding damage removes the particle at D_c without softening it first.
+        let d = if softens { dmg[i].d } else { 0.0 };
         let intact = 1.0 - d.clamp(0.0, 1.0);
         if let Plasticity::JohnsonCook(jc) = &spec.plasticity
             && s.seq > intact * floor[m.id as usize]

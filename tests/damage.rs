@@ -322,6 +322,63 @@ fn uncoupled_damage_does_not_soften_the_yield_stress() {
     }
 }
 
+/// Eroding damage removes a particle at D_c without softening it first: the return mapping
+/// of a particle carrying D = 0.5 brings σ_eq to the intact Johnson-Cook yield stress, as an
+/// uncoupled law does, while the plan keeps the repulsion of the particles that will fail.
+#[test]
+fn eroding_damage_does_not_soften_and_plans_the_repulsion() {
+    use ecap_ecs::systems::constitutive::constitutive;
+    let spec = lookup("pure_mg_calibrated").unwrap();
+    let jc = spec.johnson_cook().unwrap().clone();
+    let mut world = World::new();
+    world.insert_resource(MaterialTable {
+        entries: vec![("mg".to_string(), spec.clone())],
+    });
+    world.insert_resource(SimClock::default());
+    insert_config_with(&mut world, 2.5e-4, true, false);
+    let mut b = bundle(0, 0, &spec, DVec2::ZERO, DVec2::ZERO);
+    b.stress.tau = [0.0, 0.0, 0.0, 400e6];
+    b.stress.eps_p = 0.2;
+    b.damage.d = 0.5;
+    world.spawn(b);
+    let mut sched = Schedule::default();
+    sched.add_systems(constitutive);
+    sched.run(&mut world);
+    let mut q = world.query::<&Stress>();
+    let st = q.single(&world).unwrap();
+    let y = jc.yield_stress(0.2, st.eps_rate, 0.0, spec.temperature);
+    assert!(st.dep > 0.0);
+    assert!(
+        (st.seq - y).abs() < 1e-6 * y,
+        "σ_eq {} vs intact Y {y}",
+        st.seq
+    );
+
+    let text = NO_DAMAGE
+        .replace(
+            r#""steel": Custom"#,
+            r#""mg": Library("pure_mg_calibrated"), "steel": Custom"#,
+        )
+        .replace(r#"material: "steel""#, r#"material: "mg""#);
+    let ls = scene::load_str(
+        &text,
+        "mini.ron",
+        &[(
+            "numerics.damage_coupling".to_string(),
+            "Erosion".to_string(),
+        )],
+    )
+    .unwrap();
+    let p = plan(&ls);
+    assert!(p.has("damage") && p.has("repulsion"), "{}", p.describe());
+    let s = p.systems.iter().find(|s| s.name == "damage").unwrap();
+    assert!(
+        s.reason.as_deref().unwrap().contains("eroding"),
+        "{:?}",
+        s.reason
+    );
+}
+
 /// An uncoupled damage law plans the damage system (with the reason saying so) but no
 /// repulsion, since no particle can become invalid.
 #[test]
@@ -428,6 +485,12 @@ fn insert_config(world: &mut World, dx: f64) {
 }
 
 fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
+    insert_config_with(world, dx, damage_coupled, damage_coupled);
+}
+
+/// The config with invalidation (`damage_coupled`) and softening chosen apart: both for
+/// `Coupled`, neither for `Uncoupled`, invalidation alone for `Erosion`.
+fn insert_config_with(world: &mut World, dx: f64, damage_coupled: bool, damage_softens: bool) {
     let h = 1.5 * dx;
     let kernel = CubicSpline::new(h);
     world.insert_resource(SimConfig {
@@ -450,6 +513,7 @@ fn insert_config_coupled(world: &mut World, dx: f64, damage_coupled: bool) {
         density_diffusion: 0.0,
         damage_smoothing: 0.0,
         damage_coupled,
+        damage_softens,
         debris: damage_coupled,
         dt_collapse_fraction: 1e-3,
         reorder_every: 0,
