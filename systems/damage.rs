@@ -274,6 +274,53 @@ struct Pass {
 }
 
 impl Pass {
+    /// Adds one plastic increment Δε_p of body `b`, read at η and σ₁/σ_eq, to the statistics.
+    fn record(&mut self, b: usize, law: &DamageLaw, eta: f64, s1_ratio: f64, dep: f64) {
+        let (lo, hi) = law.triaxiality_range;
+        self.outside += u64::from(eta < lo || eta > hi);
+        self.eta = Some(
+            self.eta
+                .map_or((eta, eta), |(a, b)| (a.min(eta), b.max(eta))),
+        );
+        if self.by_body.len() <= b {
+            self.by_body.resize(b + 1, [0.0; 4]);
+        }
+        let sums = &mut self.by_body[b];
+        sums[0] += dep;
+        sums[1] += eta * dep;
+        if eta > 0.0 {
+            sums[2] += dep;
+        }
+        if s1_ratio > 0.0 {
+            sums[3] += dep;
+        }
+        if self.hist.len() <= b {
+            self.hist.resize(b + 1, [0.0; TRIAXIALITY_BINS]);
+        }
+        self.hist[b][eta_bin(eta)] += dep;
+    }
+
+    /// Adds the step's statistics to the run's log; returns the failures.
+    fn into_log(self, log: &mut DamageLog) -> Vec<(usize, f64, f64, InvalidationCause)> {
+        log.outside_range += self.outside;
+        if log.plastic_by_body.len() < self.by_body.len() {
+            log.plastic_by_body.resize(self.by_body.len(), [0.0; 4]);
+        }
+        for (a, b) in log.plastic_by_body.iter_mut().zip(&self.by_body) {
+            for k in 0..4 {
+                a[k] += b[k];
+            }
+        }
+        add_hist(&mut log.plastic_eta_hist_by_body, &self.hist);
+        if let Some((a, b)) = self.eta {
+            log.eta_seen = Some(
+                log.eta_seen
+                    .map_or((a, b), |(lo, hi)| (lo.min(a), hi.max(b))),
+            );
+        }
+        self.failed
+    }
+
     fn merge(mut self, o: Pass) -> Pass {
         self.failed.extend(o.failed);
         self.outside += o.outside;
@@ -381,29 +428,7 @@ pub fn damage(
         let eta = state.eta;
         let ratio = s.eps_rate / ref_rate(spec);
         let (dd, eps_f) = law.increment(eps_p, dep, state, ratio, spec.homologous_temperature());
-        let (lo, hi) = law.triaxiality_range;
-        acc.outside += u64::from(eta < lo || eta > hi);
-        acc.eta = Some(
-            acc.eta
-                .map_or((eta, eta), |(a, b)| (a.min(eta), b.max(eta))),
-        );
-        let b = part[i].body as usize;
-        if acc.by_body.len() <= b {
-            acc.by_body.resize(b + 1, [0.0; 4]);
-        }
-        let sums = &mut acc.by_body[b];
-        sums[0] += dep;
-        sums[1] += eta * dep;
-        if eta > 0.0 {
-            sums[2] += dep;
-        }
-        if state.s1_ratio > 0.0 {
-            sums[3] += dep;
-        }
-        if acc.hist.len() <= b {
-            acc.hist.resize(b + 1, [0.0; TRIAXIALITY_BINS]);
-        }
-        acc.hist[b][eta_bin(eta)] += dep;
+        acc.record(part[i].body as usize, law, eta, state.s1_ratio, dep);
         let before = d.d;
         if !coupled {
             // Where the written law gives ε_f ≤ ε_d (ΔD = +∞) the criterion is met at
@@ -436,25 +461,10 @@ pub fn damage(
             acc
         })
         .collect();
-    let pass = passes.into_iter().fold(Pass::default(), Pass::merge);
-
-    log.outside_range += pass.outside;
-    if log.plastic_by_body.len() < pass.by_body.len() {
-        log.plastic_by_body.resize(pass.by_body.len(), [0.0; 4]);
-    }
-    for (a, b) in log.plastic_by_body.iter_mut().zip(&pass.by_body) {
-        for k in 0..4 {
-            a[k] += b[k];
-        }
-    }
-    add_hist(&mut log.plastic_eta_hist_by_body, &pass.hist);
-    if let Some((a, b)) = pass.eta {
-        log.eta_seen = Some(
-            log.eta_seen
-                .map_or((a, b), |(lo, hi)| (lo.min(a), hi.max(b))),
-        );
-    }
-    let mut failed = pass.failed;
+    let mut failed = passes
+        .into_iter()
+        .fold(Pass::default(), Pass::merge)
+        .into_log(&mut log);
     let event = |&(i, eta, eps_f, cause): &(usize, f64, f64, InvalidationCause),
                  at_free_surface: bool| InvalidationEvent {
         particle: part[i].id,
@@ -483,49 +493,16 @@ pub fn damage(
         }
         return;
     }
-    // Isolated fragments, checked in the step after a failure and whenever the lists were
-    // rebuilt: the valid same-body neighbours within the list radius, counted over the
-    // listed pairs (a failure does not rebuild the lists). Validity is taken as it was at
-    // the start of this step: a row that failed by damage in this step still counts as its
-    // neighbours' neighbour, as in a list built at the start of the step.
-    let check = scratch.last_rebuild != Some(nl.rebuilds) || scratch.pending;
-    if check && nl.start.len() == dmg.len() + 1 {
-        scratch.last_rebuild = Some(nl.rebuilds);
-        scratch.pending = false;
-        let IsolationScratch {
-            counts, failed_now, ..
-        } = &mut *scratch;
-        failed_now.clear();
-        failed_now.resize(dmg.len(), false);
-        for f in &failed {
-            failed_now[f.0] = true;
-        }
-        let was_valid = |j: usize| dmg[j].valid || failed_now[j];
-        let r2 = cfg.list_radius() * cfg.list_radius();
-        counts.clear();
-        counts.resize(dmg.len(), 0);
-        for i in 0..dmg.len() {
-            if !was_valid(i) {
-                continue;
-            }
-            let row = &nl.pairs[nl.start[i] as usize..nl.start[i + 1] as usize];
-            for &j in row {
-                let j = j as usize;
-                if was_valid(j) && (kin[i].x - kin[j].x).length_squared() < r2 {
-                    counts[i] += 1;
-                    counts[j] += 1;
-                }
-            }
-        }
-        // Rows that failed by damage in this step are already invalid.
-        for i in 0..dmg.len() {
-            if dmg[i].valid && !part[i].fixed && counts[i] < MIN_SPH_NEIGHBOURS {
-                dmg[i].valid = false;
-                failed.push((i, f64::NAN, f64::NAN, InvalidationCause::Isolated));
-                log.isolated += 1;
-            }
-        }
-    }
+    isolated_fragments(
+        &mut scratch,
+        &nl,
+        &cfg,
+        part,
+        kin,
+        dmg,
+        &mut failed,
+        &mut log,
+    );
     if failed.is_empty() {
         return;
     }
@@ -556,6 +533,63 @@ pub fn damage(
         nl.mark_failed(i);
     }
     scratch.pending = true;
+}
+
+/// Isolated fragments (docs/physics.md §2.5), checked in the step after a failure and whenever
+/// the lists were rebuilt: a valid particle with fewer than [`MIN_SPH_NEIGHBOURS`] valid
+/// same-body neighbours within the list radius, counted over the listed pairs (a failure does
+/// not rebuild the lists), becomes invalid and joins `failed`. Validity is taken as it was at
+/// the start of this step: a row that failed by damage in this step still counts as its
+/// neighbours' neighbour, as in a list built at the start of the step.
+#[allow(clippy::too_many_arguments)]
+fn isolated_fragments(
+    scratch: &mut IsolationScratch,
+    nl: &NeighborList,
+    cfg: &SimConfig,
+    part: &[Particle],
+    kin: &[Kinematics],
+    dmg: &mut [Damage],
+    failed: &mut Vec<(usize, f64, f64, InvalidationCause)>,
+    log: &mut DamageLog,
+) {
+    let check = scratch.last_rebuild != Some(nl.rebuilds) || scratch.pending;
+    if check && nl.start.len() == dmg.len() + 1 {
+        scratch.last_rebuild = Some(nl.rebuilds);
+        scratch.pending = false;
+        let IsolationScratch {
+            counts, failed_now, ..
+        } = &mut *scratch;
+        failed_now.clear();
+        failed_now.resize(dmg.len(), false);
+        for f in failed.iter() {
+            failed_now[f.0] = true;
+        }
+        let was_valid = |j: usize| dmg[j].valid || failed_now[j];
+        let r2 = cfg.list_radius() * cfg.list_radius();
+        counts.clear();
+        counts.resize(dmg.len(), 0);
+        for i in 0..dmg.len() {
+            if !was_valid(i) {
+                continue;
+            }
+            let row = &nl.pairs[nl.start[i] as usize..nl.start[i + 1] as usize];
+            for &j in row {
+                let j = j as usize;
+                if was_valid(j) && (kin[i].x - kin[j].x).length_squared() < r2 {
+                    counts[i] += 1;
+                    counts[j] += 1;
+                }
+            }
+        }
+        // Rows that failed by damage in this step are already invalid.
+        for i in 0..dmg.len() {
+            if dmg[i].valid && !part[i].fixed && counts[i] < MIN_SPH_NEIGHBOURS {
+                dmg[i].valid = false;
+                failed.push((i, f64::NAN, f64::NAN, InvalidationCause::Isolated));
+                log.isolated += 1;
+            }
+        }
+    }
 }
 
 #[cfg(test)]
