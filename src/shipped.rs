@@ -17,6 +17,10 @@ pub const SCENES: &[(&str, &str)] = &[
         "verification/flyer.ron",
         include_str!("../scenes/verification/flyer.ron"),
     ),
+    (
+        "stress/rubber_rings.ron",
+        include_str!("../scenes/stress/rubber_rings.ron"),
+    ),
 ];
 
 /// The shipped scene a name refers to: `fe_can`, `fe_can.ron`, `scenes/fe_can.ron`,
@@ -58,7 +62,7 @@ mod tests {
             assert_eq!(std::fs::read_to_string(dir.join(f)).unwrap(), *text, "{f}");
         }
         let mut n = 0;
-        for sub in ["", "verification"] {
+        for sub in ["", "verification", "stress"] {
             for e in std::fs::read_dir(dir.join(sub)).unwrap() {
                 let p = e.unwrap().path();
                 if p.extension().is_some_and(|x| x == "ron") {
