@@ -349,7 +349,8 @@ pub struct Numerics {
     /// How bodies meet: [`BodyInterface::Contact`] (default) or [`BodyInterface::Bonded`].
     #[serde(default)]
     pub body_interface: BodyInterface,
-    /// How a damage law acts: [`DamageCoupling::Coupled`] (the paper's model, default) or
+    /// How a damage law acts: [`DamageCoupling::Coupled`] (the paper's model, default),
+    /// [`DamageCoupling::Erosion`] (failure without softening, the ECAP scenes) or
     /// [`DamageCoupling::Uncoupled`] (damage as an indicator only).
     #[serde(default)]
     pub damage_coupling: DamageCoupling,
