@@ -10,7 +10,7 @@ use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::{IntoScheduleConfigs, ScheduleLabel, SingleThreadedExecutor};
 use bevy_ecs::system::ScheduleSystem;
 
-/// The pipeline of one step, in order.
+/// The pipeline of one step, in order: the schedule chains the sets in [`SphSet::ORDER`].
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum SphSet {
     /// dt from the CFL and force criteria.
@@ -43,7 +43,8 @@ pub enum SphSet {
 }
 
 impl SphSet {
-    /// All sets in pipeline order.
+    /// All sets in pipeline order: the one place the order is written ([`empty_schedule`]
+    /// chains them, [`plan`] sorts by it).
     pub const ORDER: [SphSet; 13] = [
         SphSet::TimeStep,
         SphSet::Boundaries,
@@ -74,6 +75,142 @@ pub struct PlannedSystem {
     pub set: SphSet,
     /// Why an optional system is on (`None` for systems every scene runs).
     pub reason: Option<String>,
+    /// How it goes on the schedule.
+    #[serde(skip)]
+    pub add: AddSystem,
+}
+
+/// Puts a system on a schedule: `add(schedule, set, profile)` adds it to `set` with its
+/// order inside the set, and with `profile = Some(k)` as slot k of a profiled schedule
+/// (see [`add_planned`]).
+pub type AddSystem = fn(&mut Schedule, SphSet, Option<usize>);
+
+/// A system the plan can choose: its name, its set and how it is added, side by side.
+#[derive(Clone, Copy)]
+struct Step {
+    name: &'static str,
+    set: SphSet,
+    add: AddSystem,
+}
+
+impl Step {
+    /// On the plan for every scene.
+    fn core(self) -> PlannedSystem {
+        self.planned(None)
+    }
+
+    /// On the plan because of `reason`.
+    fn on(self, reason: impl Into<String>) -> PlannedSystem {
+        self.planned(Some(reason.into()))
+    }
+
+    fn planned(self, reason: Option<String>) -> PlannedSystem {
+        PlannedSystem {
+            name: self.name,
+            set: self.set,
+            reason,
+            add: self.add,
+        }
+    }
+}
+
+/// The systems of the step, each written once: `step!(CONST, "name", Set, system)` is the
+/// system (with its `.before(...)`/`.after(...)` order inside the set) in `SphSet::Set`,
+/// named `name` in the plan, the profile and `ecap-ecs schedule`.
+mod steps {
+    use super::{SphSet, Step, add_one};
+    use crate::systems::*;
+    use bevy_ecs::prelude::*;
+
+    macro_rules! step {
+        ($c:ident, $name:literal, $set:ident, $sys:expr) => {
+            pub(super) const $c: Step = Step {
+                name: $name,
+                set: SphSet::$set,
+                add: |s, set, pr| add_one(s, $sys, set, pr),
+            };
+        };
+    }
+
+    step!(TIME_STEP, "time_step", TimeStep, time_step::time_step);
+    step!(
+        MOVE_BOUNDARIES,
+        "move_boundaries",
+        Boundaries,
+        boundaries::move_boundaries
+    );
+    step!(
+        REORDER,
+        "reorder",
+        Neighbors,
+        reorder::reorder.before(neighbors::neighbors)
+    );
+    step!(NEIGHBORS, "neighbors", Neighbors, neighbors::neighbors);
+    step!(DENSITY, "density", Density, density::density);
+    step!(
+        STRAIN_RATE,
+        "strain_rate",
+        StrainRate,
+        strain_rate::strain_rate
+    );
+    step!(
+        BONDED_RATES,
+        "bonded_rates",
+        StrainRate,
+        bonded::bonded_rates.after(strain_rate::strain_rate)
+    );
+    step!(
+        CONSTITUTIVE,
+        "constitutive",
+        Constitutive,
+        constitutive::constitutive
+    );
+    step!(
+        DAMAGE_STATE,
+        "damage_state",
+        Damage,
+        damage_state::damage_state
+    );
+    step!(
+        DAMAGE,
+        "damage",
+        Damage,
+        damage::damage.after(damage_state::damage_state)
+    );
+    step!(MOMENTUM, "momentum", Momentum, momentum::momentum);
+    step!(
+        WALL_CONTACT,
+        "wall_contact",
+        Contact,
+        wall_contact::wall_contact
+    );
+    // Both contact systems add to `Acceleration`: order them.
+    step!(
+        BODY_CONTACT,
+        "body_contact",
+        Contact,
+        body_contact::body_contact.after(wall_contact::wall_contact)
+    );
+    step!(
+        BONDED_FORCES,
+        "bonded_forces",
+        Contact,
+        bonded::bonded_forces.after(wall_contact::wall_contact)
+    );
+    step!(REPULSION, "repulsion", Repulsion, repulsion::repulsion);
+    step!(INTEGRATE, "integrate", Integrate, integrate::integrate);
+    step!(
+        WALL_GUARD,
+        "wall_guard",
+        Integrate,
+        wall_guard::wall_guard.after(integrate::integrate)
+    );
+    step!(
+        DIAGNOSTICS,
+        "diagnostics",
+        Diagnostics,
+        diagnostics::diagnostics
+    );
 }
 
 impl serde::Serialize for SphSet {
@@ -117,62 +254,41 @@ impl SchedulePlan {
 
 /// Decides the systems of a scene.
 pub fn plan(ls: &LoadedScene) -> SchedulePlan {
+    use steps::*;
     let sc = &ls.scene;
-    let mut v = Vec::new();
-    let core = |name, set| PlannedSystem {
-        name,
-        set,
-        reason: None,
-    };
-    v.push(core("time_step", SphSet::TimeStep));
+    let mut v = vec![TIME_STEP.core()];
     if let Some(p) = &sc.punch {
-        v.push(PlannedSystem {
-            name: "move_boundaries",
-            set: SphSet::Boundaries,
-            reason: Some(format!(
-                "punch moves at {} m/s (physical {} m/s)",
-                p.simulated_speed, p.physical_speed
-            )),
-        });
+        v.push(MOVE_BOUNDARIES.on(format!(
+            "punch moves at {} m/s (physical {} m/s)",
+            p.simulated_speed, p.physical_speed
+        )));
     }
     if sc.numerics.reorder_every > 0 {
-        v.push(PlannedSystem {
-            name: "reorder",
-            set: SphSet::Neighbors,
-            reason: Some(format!(
-                "numerics.reorder_every = {}: the particle table is sorted into cell order every {} steps",
-                sc.numerics.reorder_every, sc.numerics.reorder_every
-            )),
-        });
+        v.push(REORDER.on(format!(
+            "numerics.reorder_every = {}: the particle table is sorted into cell order every {} steps",
+            sc.numerics.reorder_every, sc.numerics.reorder_every
+        )));
     }
-    v.push(core("neighbors", SphSet::Neighbors));
-    v.push(core("density", SphSet::Density));
+    v.push(NEIGHBORS.core());
+    v.push(DENSITY.core());
     // Without the gradient correction the density system's pair pass also sums the velocity
     // gradient (one pass for both); the corrected gradient needs its own pass after the
     // density update.
     if sc.numerics.gradient_correction {
-        v.push(PlannedSystem {
-            name: "strain_rate",
-            set: SphSet::StrainRate,
-            reason: Some(
-                "numerics.gradient_correction: the corrected velocity gradient M⁻¹L takes its own pair pass".into(),
-            ),
-        });
+        v.push(STRAIN_RATE.on(
+            "numerics.gradient_correction: the corrected velocity gradient M⁻¹L takes its own pair pass",
+        ));
     }
     let bonded =
         sc.bodies.len() > 1 && sc.numerics.body_interface == crate::scene::BodyInterface::Bonded;
     if bonded {
         let names: Vec<&str> = sc.bodies.iter().map(|b| b.name.as_str()).collect();
-        v.push(PlannedSystem {
-            name: "bonded_rates",
-            set: SphSet::StrainRate,
-            reason: Some(format!(
-                "numerics.body_interface = Bonded: bodies {names:?} are one continuum (velocity gradient and continuity across them)"
-            )),
-        });
+        v.push(BONDED_RATES.on(format!(
+            "numerics.body_interface = Bonded: bodies {names:?} are one continuum (velocity gradient and continuity across them)"
+        )));
     }
-    v.push(core("constitutive", SphSet::Constitutive));
-    v.push(core("momentum", SphSet::Momentum));
+    v.push(CONSTITUTIVE.core());
+    v.push(MOMENTUM.core());
     // Damage and the repulsion of failed particles only where some body's material has a
     // damage law; a declared but unused material does not switch them on.
     let damaged: Vec<&str> = ls
@@ -185,36 +301,24 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         .collect();
     let coupled = sc.numerics.damage_coupling == crate::scene::DamageCoupling::Coupled;
     if !damaged.is_empty() && sc.numerics.damage_smoothing > 0.0 {
-        v.push(PlannedSystem {
-            name: "damage_state",
-            set: SphSet::Damage,
-            reason: Some(format!(
-                "numerics.damage_smoothing = {}: the damage laws read the stress state averaged over the kernel",
-                sc.numerics.damage_smoothing
-            )),
-        });
+        v.push(DAMAGE_STATE.on(format!(
+            "numerics.damage_smoothing = {}: the damage laws read the stress state averaged over the kernel",
+            sc.numerics.damage_smoothing
+        )));
     }
     if !damaged.is_empty() {
-        v.push(PlannedSystem {
-            name: "damage",
-            set: SphSet::Damage,
-            reason: Some(if coupled {
-                format!("damage law in materials {damaged:?}")
-            } else {
-                format!(
-                    "damage law in materials {damaged:?}, uncoupled (numerics.damage_coupling): an indicator, no softening, no invalid particles"
-                )
-            }),
-        });
+        v.push(DAMAGE.on(if coupled {
+            format!("damage law in materials {damaged:?}")
+        } else {
+            format!(
+                "damage law in materials {damaged:?}, uncoupled (numerics.damage_coupling): an indicator, no softening, no invalid particles"
+            )
+        }));
     }
     if !damaged.is_empty() && coupled {
-        v.push(PlannedSystem {
-            name: "repulsion",
-            set: SphSet::Repulsion,
-            reason: Some(format!(
-                "invalid particles can appear (damage law in materials {damaged:?})"
-            )),
-        });
+        v.push(REPULSION.on(format!(
+            "invalid particles can appear (damage law in materials {damaged:?})"
+        )));
     }
     if !sc.boundaries.is_empty() || sc.die.is_some() {
         let mut names: Vec<&str> = sc.boundaries.iter().map(|b| b.name.as_str()).collect();
@@ -224,78 +328,54 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         if sc.punch.is_some() {
             names.push("punch");
         }
-        v.push(PlannedSystem {
-            name: "wall_contact",
-            set: SphSet::Contact,
-            reason: Some(if sc.numerics.wall_friction > 0.0 {
-                format!(
-                    "boundaries {names:?}, with Coulomb friction µ = {}",
-                    sc.numerics.wall_friction
-                )
-            } else {
-                format!("boundaries {names:?}")
-            }),
-        });
+        v.push(WALL_CONTACT.on(if sc.numerics.wall_friction > 0.0 {
+            format!(
+                "boundaries {names:?}, with Coulomb friction µ = {}",
+                sc.numerics.wall_friction
+            )
+        } else {
+            format!("boundaries {names:?}")
+        }));
     }
     if bonded {
-        v.push(PlannedSystem {
-            name: "bonded_forces",
-            set: SphSet::Contact,
-            reason: Some(
-                "numerics.body_interface = Bonded: momentum and energy across the bodies".into(),
-            ),
-        });
+        v.push(
+            BONDED_FORCES
+                .on("numerics.body_interface = Bonded: momentum and energy across the bodies"),
+        );
     } else if sc.bodies.len() > 1 {
         let names: Vec<&str> = sc.bodies.iter().map(|b| b.name.as_str()).collect();
-        v.push(PlannedSystem {
-            name: "body_contact",
-            set: SphSet::Contact,
-            reason: Some(if sc.numerics.body_friction > 0.0 {
-                format!(
-                    "bodies {names:?} touch through contact only, with Coulomb friction µ = {}",
-                    sc.numerics.body_friction
-                )
-            } else {
-                format!("bodies {names:?} touch through contact only")
-            }),
-        });
+        v.push(BODY_CONTACT.on(if sc.numerics.body_friction > 0.0 {
+            format!(
+                "bodies {names:?} touch through contact only, with Coulomb friction µ = {}",
+                sc.numerics.body_friction
+            )
+        } else {
+            format!("bodies {names:?} touch through contact only")
+        }));
     }
-    v.push(core("integrate", SphSet::Integrate));
+    v.push(INTEGRATE.core());
     if sc.die.is_some() {
-        v.push(PlannedSystem {
-            name: "wall_guard",
-            set: SphSet::Integrate,
-            reason: Some("die walls are impenetrable: particles behind them are put back".into()),
-        });
+        v.push(WALL_GUARD.on("die walls are impenetrable: particles behind them are put back"));
     }
-    v.push(core("diagnostics", SphSet::Diagnostics));
+    v.push(DIAGNOSTICS.core());
     v.sort_by_key(|s| SphSet::ORDER.iter().position(|o| *o == s.set));
     SchedulePlan { systems: v }
 }
 
-/// A schedule with the sets chained and the single-threaded executor (parallelism lives
-/// inside systems; the multi-threaded executor costs more per step than it saves here).
+/// A schedule with the sets chained in [`SphSet::ORDER`] and the single-threaded executor
+/// (parallelism lives inside systems; the multi-threaded executor costs more per step than
+/// it saves here).
 pub fn empty_schedule() -> Schedule {
+    use bevy_ecs::schedule::ScheduleConfigs;
     let mut s = Schedule::new(SphStep);
     s.set_executor(SingleThreadedExecutor::new());
-    s.configure_sets(
-        (
-            SphSet::TimeStep,
-            SphSet::Boundaries,
-            SphSet::Neighbors,
-            SphSet::Density,
-            SphSet::StrainRate,
-            SphSet::Constitutive,
-            SphSet::Damage,
-            SphSet::Momentum,
-            SphSet::Contact,
-            SphSet::Repulsion,
-            SphSet::Energy,
-            SphSet::Integrate,
-            SphSet::Diagnostics,
-        )
-            .chain(),
-    );
+    // The same configuration as the tuple `(SphSet::TimeStep, ..., SphSet::Diagnostics).chain()`.
+    let sets = ScheduleConfigs::Configs {
+        configs: SphSet::ORDER.iter().map(|set| set.into_configs()).collect(),
+        collective_conditions: Vec::new(),
+        metadata: Default::default(),
+    };
+    s.configure_sets(sets.chain());
     s
 }
 
@@ -366,7 +446,6 @@ fn add_one<M>(
 /// Adds the planned systems to a schedule. With `profile`, each system is followed by a
 /// timing mark and a [`SystemTimes`] resource is inserted into `world`.
 pub fn add_planned(s: &mut Schedule, plan: &SchedulePlan, world: &mut World, profile: bool) {
-    use crate::systems::*;
     if profile {
         world.insert_resource(SystemTimes {
             names: plan.systems.iter().map(|p| p.name).collect(),
@@ -376,49 +455,6 @@ pub fn add_planned(s: &mut Schedule, plan: &SchedulePlan, world: &mut World, pro
         });
     }
     for (k, p) in plan.systems.iter().enumerate() {
-        let pr = profile.then_some(k);
-        let set = p.set;
-        match p.name {
-            "time_step" => add_one(s, time_step::time_step, set, pr),
-            "move_boundaries" => add_one(s, boundaries::move_boundaries, set, pr),
-            "reorder" => add_one(s, reorder::reorder.before(neighbors::neighbors), set, pr),
-            "neighbors" => add_one(s, neighbors::neighbors, set, pr),
-            "density" => add_one(s, density::density, set, pr),
-            "strain_rate" => add_one(s, strain_rate::strain_rate, set, pr),
-            "constitutive" => add_one(s, constitutive::constitutive, set, pr),
-            "damage_state" => add_one(s, damage_state::damage_state, set, pr),
-            "damage" => add_one(s, damage::damage.after(damage_state::damage_state), set, pr),
-            "momentum" => add_one(s, momentum::momentum, set, pr),
-            "wall_contact" => add_one(s, wall_contact::wall_contact, set, pr),
-            // Both contact systems add to `Acceleration`: order them.
-            "body_contact" => add_one(
-                s,
-                body_contact::body_contact.after(wall_contact::wall_contact),
-                set,
-                pr,
-            ),
-            "repulsion" => add_one(s, repulsion::repulsion, set, pr),
-            "bonded_rates" => add_one(
-                s,
-                bonded::bonded_rates.after(strain_rate::strain_rate),
-                set,
-                pr,
-            ),
-            "bonded_forces" => add_one(
-                s,
-                bonded::bonded_forces.after(wall_contact::wall_contact),
-                set,
-                pr,
-            ),
-            "integrate" => add_one(s, integrate::integrate, set, pr),
-            "wall_guard" => add_one(
-                s,
-                wall_guard::wall_guard.after(integrate::integrate),
-                set,
-                pr,
-            ),
-            "diagnostics" => add_one(s, diagnostics::diagnostics, set, pr),
-            other => panic!("plan names unknown system `{other}`"),
-        }
+        (p.add)(s, p.set, profile.then_some(k));
     }
 }
