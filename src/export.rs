@@ -615,6 +615,18 @@ impl SeriesWriter {
         columns: &[(&str, &str)],
         metadata: Vec<(String, String)>,
     ) -> Result<Self, ExportError> {
+        Self::create_with_rows(path, columns, metadata, &[])
+    }
+
+    /// As [`create`](SeriesWriter::create), with `rows` already in the series (a run
+    /// continued from a checkpoint): the first write holds them, so the file never goes
+    /// back to fewer rows than it had.
+    pub fn create_with_rows(
+        path: &Path,
+        columns: &[(&str, &str)],
+        metadata: Vec<(String, String)>,
+        rows: &[Vec<f64>],
+    ) -> Result<Self, ExportError> {
         let mut table = Table {
             columns: Vec::with_capacity(columns.len()),
             metadata,
@@ -627,6 +639,9 @@ impl SeriesWriter {
             table,
             dirty: true,
         };
+        for r in rows {
+            writer.push_row(r)?;
+        }
         writer.flush()?;
         Ok(writer)
     }

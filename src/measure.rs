@@ -1,8 +1,8 @@
 //! Measurements a scene asks for (`measure:`), computed from the samples of a run and written
 //! to `summary.json` → `measured`.
 
-use crate::run::State;
 use crate::scene::{Measure, Quantity, Scene};
+use crate::state::State;
 use serde_json::{Map, Value, json};
 
 /// Collects what the measurements need at every time-series sample.
@@ -70,6 +70,18 @@ impl Sampler {
                     }
                 }
             }
+        }
+    }
+
+    /// The samples taken so far, per measure (what a checkpoint keeps).
+    pub fn samples(&self) -> &[Vec<(f64, f64)>] {
+        &self.data
+    }
+
+    /// Continues from the samples of a checkpoint ([`Self::samples`] of the same scene).
+    pub fn set_samples(&mut self, data: Vec<Vec<(f64, f64)>>) {
+        if data.len() == self.data.len() {
+            self.data = data;
         }
     }
 
