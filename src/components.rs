@@ -8,12 +8,15 @@
 //!
 //! Boundary particles (fixed die walls, the moving punch) are entities of their own
 //! archetype: they carry [`BoundaryParticle`] only and never enter SPH sums.
+//!
+//! Every component is `Serialize`/`Deserialize`: a checkpoint ([`crate::run::checkpoint`])
+//! holds each of them for every particle, bit for bit.
 
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
 /// Identity of a particle: the body it belongs to, its mass and whether it is held fixed.
-#[derive(Component, Clone, Copy, Debug)]
+#[derive(Component, Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 #[component(summary_tick)]
 pub struct Particle {
     /// Index of the body in [`crate::resources::Bodies`].
@@ -27,7 +30,7 @@ pub struct Particle {
 }
 
 /// Per-particle copy of the material constants used in inner loops.
-#[derive(Component, Clone, Copy, Debug)]
+#[derive(Component, Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 #[component(summary_tick)]
 pub struct Material {
     /// Index into [`crate::resources::MaterialTable`].
@@ -43,7 +46,7 @@ pub struct Material {
 }
 
 /// Position and velocity.
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 #[component(summary_tick)]
 pub struct Kinematics {
     /// Position, m.
@@ -53,14 +56,14 @@ pub struct Kinematics {
 }
 
 /// Acceleration accumulated by the force systems of one step (momentum, contact, repulsion).
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Acceleration {
     /// Acceleration, m/s².
     pub a: DVec2,
 }
 
 /// Density, its rate and the pressure from the equation of state.
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 #[component(summary_tick)]
 pub struct Density {
     /// Density ρ, kg/m³.
@@ -72,7 +75,7 @@ pub struct Density {
 }
 
 /// Velocity gradient split into strain rate (7) and spin (8).
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct StrainRate {
     /// Strain rate ε̇_xx, ε̇_yy, ε̇_xy, 1/s (plane strain: ε̇_zz = 0).
     pub d: [f64; 3],
@@ -81,7 +84,7 @@ pub struct StrainRate {
 }
 
 /// Deviatoric stress (with τ_zz tracked for plane strain), its rate and plastic state.
-#[derive(Component, Clone, Copy, Debug)]
+#[derive(Component, Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 #[component(summary_tick)]
 pub struct Stress {
     /// Deviatoric stress τ_xx, τ_yy, τ_zz, τ_xy, Pa.
@@ -124,7 +127,7 @@ impl Default for Stress {
 }
 
 /// Damage state and validity.
-#[derive(Component, Clone, Copy, Debug)]
+#[derive(Component, Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Damage {
     /// Accumulated damage D (12).
     pub d: f64,
@@ -147,7 +150,7 @@ impl Default for Damage {
 }
 
 /// Specific internal energy and its rate (18).
-#[derive(Component, Clone, Copy, Debug, Default)]
+#[derive(Component, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Energy {
     /// Specific internal energy e, J/kg.
     pub e: f64,
@@ -156,7 +159,7 @@ pub struct Energy {
 }
 
 /// A boundary particle of a wall or the punch (penalty contact only).
-#[derive(Component, Clone, Copy, Debug)]
+#[derive(Component, Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 pub struct BoundaryParticle {
     /// Position, m.
     pub x: DVec2,

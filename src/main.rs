@@ -195,6 +195,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 until,
                 progress: !quiet,
                 interrupt: Some(flag.clone()),
+                checkpoint_every: None,
+                resume: false,
             };
             let report = run(&mut sim, &opts)?;
             let s = &report.summary;

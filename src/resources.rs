@@ -77,7 +77,7 @@ impl SimConfig {
 }
 
 /// Simulated time.
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SimClock {
     /// Time at the start of the current step, s.
     pub t: f64,
@@ -143,7 +143,7 @@ pub struct Motion {
 pub struct Boundaries(pub Vec<BoundaryInfo>);
 
 /// A listed pair inside the kernel support, with its kernel values.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 #[repr(C)]
 pub struct ActivePair {
     /// Wᵢⱼ.
@@ -187,7 +187,7 @@ const _: () = {
 /// step). `cidx`/`ccount` list valid particles of *other* bodies
 /// (contact candidates) with `cstride`; `bidx`/`bcount` list nearby boundary particles
 /// (indices into [`BoundarySnapshot`]) with `bstride`, for every particle, valid or not.
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct NeighborList {
     /// Start of each particle's row in `pairs` (len n + 1).
     pub start: Vec<u32>,
@@ -233,7 +233,9 @@ pub struct NeighborList {
     /// the build ([`crate::systems::wall_contact::reach`]): the only rows the wall contact and
     /// the wall guard can act on before the next build.
     pub near_wall: Vec<bool>,
-    /// The list build's per-chunk buffers, kept across builds.
+    /// The list build's per-chunk buffers, kept across builds (scratch: a checkpoint
+    /// leaves them out).
+    #[serde(skip)]
     pub build_chunks: Vec<crate::systems::neighbors::ChunkLists>,
     /// Boundary positions at the last rebuild.
     pub bx_build: Vec<DVec2>,
@@ -316,7 +318,7 @@ pub struct BoundarySnapshot {
 }
 
 /// A numerical blow-up: where and what.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct BlowUp {
     /// Step.
     pub step: u64,

@@ -3,9 +3,12 @@
 //!
 //! Its rooms: [`outputs`] (the files, opened and written), [`series`] (a series row as named
 //! fields), [`watch`] (the quasi-static check, the punch force and the wall-crossing scan at
-//! every sample), [`summary`] (the typed `summary.json`); [`run`] is the loop that steps
-//! and decides when to sample and when to write a frame ([`Cadence`]).
+//! every sample), [`energy`] (the energy audit), [`summary`] (the typed `summary.json`),
+//! [`checkpoint`] (restart files); [`run`] is the loop that steps and decides when to
+//! sample, write a frame and write a checkpoint ([`Cadence`]).
 
+pub mod checkpoint;
+pub mod energy;
 pub mod outputs;
 pub mod series;
 pub mod summary;
@@ -260,6 +263,11 @@ pub struct RunOptions {
     /// current step: the last frame, the series and the summary are written as usual, with
     /// status `interrupted`.
     pub interrupt: Option<std::sync::Arc<AtomicBool>>,
+    /// Write a checkpoint ([`checkpoint`]) into `out` every this many simulated seconds.
+    pub checkpoint_every: Option<f64>,
+    /// Continue the run in `out` from its checkpoint: the simulation must be freshly built
+    /// from the scene that run was started with.
+    pub resume: bool,
 }
 
 /// The outcome of a run.
@@ -370,10 +378,45 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         .iter()
         .position(|b| b.name == "punch");
     let max_steps = opts.steps.or(sc.run.max_steps).unwrap_or(u64::MAX);
+    if let Some(every) = opts.checkpoint_every {
+        anyhow::ensure!(
+            every.is_finite() && every > 0.0,
+            "--checkpoint-every {every}: the interval must be a positive number of simulated seconds"
+        );
+    }
+    // A new run's driver state, or the one of the checkpoint it continues.
+    let (mut d, continued) = match (&opts.out, opts.resume) {
+        (Some(o), true) => {
+            let ck = checkpoint::Checkpoint::read(o)?;
+            ck.restore(sim, &o.join(checkpoint::FILE))?;
+            (ck.driver, true)
+        }
+        (None, true) => anyhow::bail!("resuming a run needs its output directory"),
+        _ => (
+            checkpoint::DriverState {
+                watch: watch::Watch::new(sc.punch.as_ref().map_or(0.0, |p| p.ramp_time), punch_idx),
+                audit: energy::EnergyAudit::new(&sim.world),
+                next_checkpoint: opts.checkpoint_every.unwrap_or(0.0),
+                ..Default::default()
+            },
+            false,
+        ),
+    };
+    if opts.checkpoint_every.is_some() {
+        d.checkpoint_every = opts.checkpoint_every;
+    }
     let cols = series::columns(&sim.world);
-    let mut out = outputs::Outputs::open(sim, opts.out.as_deref(), &cols, None)?;
+    let rows = std::mem::take(&mut d.series_rows);
+    let mut out = outputs::Outputs::open(
+        sim,
+        opts.out.as_deref(),
+        &cols,
+        continued.then_some(&rows[..]),
+    )?;
+    drop(rows);
+    out.frames = d.frames;
     let mut sampler = measure::Sampler::new(&sc, &cols);
-    let mut watch = watch::Watch::new(sc.punch.as_ref().map_or(0.0, |p| p.ramp_time), punch_idx);
+    sampler.set_samples(std::mem::take(&mut d.measure_samples));
     // The punch's whole stroke, when the run goes that far (else the bar shows the time).
     let stroke_total = sc
         .punch
@@ -381,10 +424,9 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         .filter(|p| end >= p.stroke_time() * (1.0 - 1e-9))
         .map(|p| p.stroke);
     let mut progress = crate::progress::Progress::new(opts.progress, end, stroke_total);
-    let mut cadence = Cadence::default();
     let start = Instant::now();
+    let wall_before = d.wall;
     let mut failure = None;
-    let mut steps_done = 0u64;
     let interrupted = || {
         opts.interrupt
             .as_ref()
@@ -394,40 +436,56 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     loop {
         let t = sim.clock().t;
         let finished = t >= end * (1.0 - 1e-12)
-            || steps_done >= max_steps
+            || d.steps_done >= max_steps
             || failure.is_some()
             || interrupted();
-        let want_sample = t >= cadence.next_sample || finished;
+        let want_sample = t >= d.cadence.next_sample || finished;
         let want_frame = out.writes_frames()
             && (finished
                 || sc
                     .output
                     .frame_interval
-                    .is_some_and(|_| t >= cadence.next_frame)
+                    .is_some_and(|_| t >= d.cadence.next_frame)
                 || out.frames == 0);
         if want_sample || want_frame {
             let st = sim.state();
             if want_sample {
                 let sample = series::Sample::of(&sim.world, &st);
                 let row = sample.row();
-                watch.observe(&sim.world, &st, &sample);
+                d.watch.observe(&sim.world, &st, &sample);
+                d.audit.sample(&sample);
                 sampler.sample(&row, &st);
                 out.push_sample(sim, &st, &row, start.elapsed().as_secs_f64())?;
-                cadence.sampled(t, sc.output.series_interval);
+                d.cadence.sampled(t, sc.output.series_interval);
             }
             if want_frame {
                 out.write_frame(sim, &st)?;
-                cadence.framed(t, sc.output.frame_interval);
+                d.cadence.framed(t, sc.output.frame_interval);
             }
         }
         if finished {
             break;
         }
+        if let (Some(every), Some(dir)) = (d.checkpoint_every, &opts.out)
+            && t >= d.next_checkpoint
+            && checkpoint::isolation_check_is_idle(sim)
+        {
+            while d.next_checkpoint <= t {
+                d.next_checkpoint += every;
+            }
+            d.frames = out.frames;
+            d.wall = wall_before + start.elapsed().as_secs_f64();
+            let mut state = d.clone();
+            state.measure_samples = sampler.samples().to_vec();
+            state.series_rows = out.series_rows();
+            checkpoint::Checkpoint::of(sim, state)?.write(dir)?;
+        }
         if let Err(e) = sim.step() {
             failure = Some(e);
         }
-        steps_done += 1;
-        if steps_done.is_multiple_of(64) {
+        d.audit.after_step(&sim.world);
+        d.steps_done += 1;
+        if d.steps_done.is_multiple_of(64) {
             let c = sim.clock();
             let stroke = punch_idx.map(|k| {
                 sim.world.resource::<Boundaries>().0[k]
@@ -439,12 +497,12 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
                 t: c.t,
                 dt: c.dt,
                 stroke,
-                ke_ie: watch.ke_ie,
+                ke_ie: d.watch.ke_ie,
             });
         }
     }
     progress.finish();
-    let wall = start.elapsed().as_secs_f64();
+    let wall = wall_before + start.elapsed().as_secs_f64();
     let frames = out.frames;
     out.finish()?;
 
@@ -458,21 +516,30 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     } else {
         summary::Status::Stopped
     };
+    let names: Vec<String> = sim
+        .world
+        .resource::<Boundaries>()
+        .0
+        .iter()
+        .map(|b| b.name.clone())
+        .collect();
     let facts = summary::RunFacts {
         status,
         failure: failure.clone(),
         wall,
-        steps_done,
+        steps_done: d.steps_done,
         frames,
         measured: sampler.finish(),
-        watch,
+        energy: d.audit.report(&names),
+        watch: d.watch,
         punch: punch_idx.is_some(),
     };
     let summary = serde_json::to_value(summary::Summary::of(sim, &st, facts))?;
     if let Some(o) = &opts.out {
-        let p = o.join("summary.json");
-        std::fs::write(&p, serde_json::to_string_pretty(&summary)?)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", p.display()))?;
+        write_atomically(
+            &o.join("summary.json"),
+            serde_json::to_string_pretty(&summary)?,
+        )?;
         // Maps, animations, curves and ParaView files from the written files, after the
         // stepping; a failure to draw does not fail the run.
         if let Err(e) = crate::render::after_run(o, &sc.output, opts.progress) {
@@ -480,4 +547,13 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         }
     }
     Ok(RunReport { summary, failure })
+}
+
+/// Writes `text` to `path` through a temporary file renamed over it, so a reader (or a run
+/// killed meanwhile) sees the old file or the new one, never part of one.
+fn write_atomically(path: &std::path::Path, text: String) -> anyhow::Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, text)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
 }

@@ -3,6 +3,7 @@
 //! the per-body damage statistics and the profile's `system_seconds`, which are left out.
 
 use super::Simulation;
+use super::energy::EnergyReport;
 use super::watch::Watch;
 use crate::cracks::Crack;
 use crate::resources::{BlowUp, Bodies, MaterialTable, NeighborList, SimConfig};
@@ -107,6 +108,8 @@ pub struct Summary {
     pub probes: Option<Vec<Probe>>,
     /// Mean ε_p over the probes with particles.
     pub mean_probe_eq_strain: Option<f64>,
+    /// The energy audit ([`super::energy`]).
+    pub energy: EnergyReport,
     /// Seconds per planned system (`--profile` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub system_seconds: Option<Named<f64>>,
@@ -229,6 +232,8 @@ pub struct RunFacts {
     pub frames: usize,
     /// The scene's measurements.
     pub measured: Value,
+    /// The energy audit.
+    pub energy: EnergyReport,
     /// The watched quantities.
     pub watch: Watch,
     /// Whether the scene has a punch.
@@ -329,6 +334,7 @@ impl Summary {
             }),
             probes,
             mean_probe_eq_strain,
+            energy: facts.energy,
             system_seconds: world
                 .get_resource::<crate::schedule::SystemTimes>()
                 .map(|t| {

@@ -1,0 +1,71 @@
+//! The energy audit of `summary.json` (`energy`): the boundaries' work against kinetic plus
+//! internal energy, on a case without external work (the flyer: energy conserved through an
+//! impact and rebound) and on a short coarse ECAP run (the punch's work), whose work the
+//! series' punch force and travel give independently.
+
+mod common;
+
+use ecap_ecs::run::{RunOptions, Simulation, run};
+use serde_json::Value;
+
+fn audit(rel: &str, overrides: &[(&str, &str)], opts: &RunOptions) -> (Value, Value) {
+    let mut sim = Simulation::new(common::load(rel, overrides));
+    let rep = run(&mut sim, opts).unwrap();
+    assert!(rep.failure.is_none(), "{:?}", rep.failure);
+    (rep.summary["energy"].clone(), rep.summary)
+}
+
+fn f(v: &Value, k: &str) -> f64 {
+    v[k].as_f64().unwrap_or_else(|| panic!("{k}: {v}"))
+}
+
+#[test]
+fn flyer_conserves_energy_through_impact() {
+    let (e, _) = audit("verification/flyer.ron", &[], &RunOptions::default());
+    // A fixed wall does no work: all the energy is the block's initial kinetic energy,
+    // ½ m v₀², which contact turns into strain energy and back.
+    assert_eq!(f(&e, "external_work_j_per_m"), 0.0);
+    assert!(f(&e, "initial_j_per_m") > 0.0);
+    assert!(f(&e, "max_imbalance").abs() < 0.05, "{e}");
+    assert_eq!(e["balanced"], Value::Bool(true));
+}
+
+#[test]
+fn punch_work_balances_internal_and_kinetic_energy_in_ecap() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = RunOptions {
+        out: Some(dir.path().to_path_buf()),
+        until: Some(1.2e-3),
+        ..Default::default()
+    };
+    let (e, _) = audit(
+        "fe_can.ron",
+        &[
+            ("numerics.dx", "0.001"),
+            ("output.maps", "[]"),
+            ("output.curves", "false"),
+        ],
+        &opts,
+    );
+    let w = f(&e, "external_work_j_per_m");
+    assert!(w > 0.0, "{e}");
+    assert_eq!(f(&e["work_by_boundary_j_per_m"], "die"), 0.0);
+    // Within 5 % over the whole run, as LS-DYNA's energy ratio or Abaqus' ETOTAL is read.
+    assert!(f(&e, "max_imbalance").abs() < 0.05, "{e}");
+    assert!(f(&e, "imbalance").abs() <= f(&e, "max_imbalance").abs());
+    let (ke, ie) = (f(&e, "kinetic_j_per_m"), f(&e, "internal_j_per_m"));
+    assert!(((w - ke - ie) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
+    // Nearly all of it is dissipated (plastic work), little stored elastically.
+    assert!(f(&e, "dissipated_j_per_m") > 0.9 * ie, "{e}");
+
+    // The same work from the series, by trapezoids on the samples: the punch moves along −y
+    // and the material pushes it along +y (`punch_fy` > 0), so its work on the material is
+    // ∫ F_y d|d|.
+    let t = ecap_ecs::export::read_table(&dir.path().join("series.parquet")).unwrap();
+    let fy = t.f64("punch_fy").unwrap();
+    let d = t.f64("punch_displacement").unwrap();
+    let ws: f64 = (1..d.len())
+        .map(|k| 0.5 * (fy[k] + fy[k - 1]) * (d[k] - d[k - 1]))
+        .sum();
+    assert!((ws - w).abs() < 0.02 * w, "series {ws} vs audit {w}");
+}
