@@ -45,6 +45,14 @@ enum Cmd {
         /// Time every system; print the shares and write `system_seconds` to summary.json.
         #[arg(long)]
         profile: bool,
+        /// Write a restart file, DIR/checkpoint.bin, every T simulated seconds.
+        #[arg(long, value_name = "T")]
+        checkpoint_every: Option<f64>,
+        /// Continue the run in DIR from its last checkpoint, appending to its outputs (give
+        /// the scene file and --set values it was started with; --steps and --until count
+        /// from its start).
+        #[arg(long, value_name = "DIR", conflicts_with = "out")]
+        resume: Option<PathBuf>,
     },
     /// Print the systems a scene will run, in order, and why each optional one is on.
     Schedule {
@@ -176,6 +184,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             quiet,
             threads,
             profile,
+            checkpoint_every,
+            resume,
         } => {
             if let Some(n) = threads {
                 rayon::ThreadPoolBuilder::new()
@@ -183,7 +193,10 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     .build_global()?;
             }
             let ls = load(&file, &set)?;
-            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&ls.scene.name));
+            let out = resume
+                .clone()
+                .or(out)
+                .unwrap_or_else(|| PathBuf::from("out").join(&ls.scene.name));
             let mut sim = Simulation::builder(ls).profile(profile).build();
             // Ctrl-C or SIGTERM stops the run cleanly after the current step.
             let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -195,8 +208,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 until,
                 progress: !quiet,
                 interrupt: Some(flag.clone()),
-                checkpoint_every: None,
-                resume: false,
+                checkpoint_every,
+                resume: resume.is_some(),
             };
             let report = run(&mut sim, &opts)?;
             let s = &report.summary;
