@@ -173,6 +173,9 @@ pub struct EventSummary {
     pub eps_p: f64,
     /// ε_f.
     pub eps_f: f64,
+    /// At a free surface when it failed (Shepard sum < 0.8, no other body or wall in
+    /// contact range; see `InvalidationEvent::at_free_surface`).
+    pub at_free_surface: bool,
 }
 
 /// What the wall guard did.
@@ -266,6 +269,7 @@ impl Summary {
             eta: e.eta,
             eps_p: e.eps_p,
             eps_f: e.eps_f,
+            at_free_surface: e.at_free_surface,
         };
         // Cracks: the connected groups of invalid particles (src/cracks.rs).
         let cracks = damage_log.map(|l| {
