@@ -4,6 +4,7 @@
 pub mod components;
 pub mod cracks;
 pub mod die;
+pub mod error;
 pub mod export;
 pub mod kernel;
 pub mod lanes;

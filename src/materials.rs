@@ -11,6 +11,7 @@
 //! were printed for the paper's convention (η = +P/σ_eq) says so with
 //! [`TriaxialitySign::Paper`] and converts internally.
 
+use crate::error::{Invalid, ensure, non_negative, positive};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -440,47 +441,24 @@ impl DamageLaw {
     }
 }
 
-/// Why a material was refused by [`validate`].
+/// Why a material was refused by [`validate`]: a field outside what is allowed, or the
+/// damage law's fracture strain (docs/physics.md §5). Every refusal reads as an [`Invalid`]
+/// (`field = value: allowed ...`, the field relative to the material).
 #[derive(Clone, Debug, PartialEq, Error)]
 pub enum MaterialError {
-    /// A scalar field has a value outside what is allowed.
-    #[error("material \"{material}\": {field} = {value} is not allowed; {field} must be {allowed}")]
-    InvalidField {
-        /// Name of the material.
-        material: String,
-        /// Path of the field, e.g. `poisson_ratio` or `damage.critical_damage`.
-        field: &'static str,
-        /// The value found.
-        value: f64,
-        /// What is allowed, in words.
-        allowed: &'static str,
-    },
-    /// A (lo, hi) range field is empty, reversed or not finite.
-    #[error(
-        "material \"{material}\": {field} = {}..{} is not allowed; {field} must be two finite numbers with lo < hi",
-        fmt_num(range.0),
-        fmt_num(range.1)
-    )]
-    InvalidRange {
-        /// Name of the material.
-        material: String,
-        /// Path of the field, e.g. `damage.triaxiality_range`.
-        field: &'static str,
-        /// The range found.
-        range: (f64, f64),
-    },
-    /// The damage law's fracture strain is ≤ 0 somewhere on its declared range (docs/physics.md §5).
+    /// A field has a value outside what is allowed.
+    #[error(transparent)]
+    Field(#[from] Invalid),
+    /// The damage law's fracture strain is ≤ 0 somewhere on its declared range.
     /// `eta` and `eps_f` are the point of the scan where ε_f is smallest.
     #[error(
-        "material \"{material}\": damage law gives fracture strain ε_f = {} ≤ 0 at triaxiality η = {} (declared range {}..{}); a negative ε_f makes damage decrease — give a calibrated set, narrow triaxiality_range, or set min_fracture_strain",
+        "damage = ε_f {} at triaxiality η = {}: allowed ε_f > 0 on the declared range {}..{}; a negative ε_f makes damage decrease — give a calibrated set, narrow triaxiality_range, or set min_fracture_strain",
         fmt_num(*eps_f),
         fmt_num(*eta),
         fmt_num(range.0),
         fmt_num(range.1)
     )]
     NonPositiveFractureStrain {
-        /// Name of the material.
-        material: String,
         /// Standard triaxiality σ_m/σ_eq at which ε_f is smallest.
         eta: f64,
         /// The fracture strain there (after the floor, if any).
@@ -491,16 +469,14 @@ pub enum MaterialError {
     /// The fracture strain is positive but not above the damage onset strain ε_d somewhere on
     /// the declared range, so eq. (12) has no positive denominator there.
     #[error(
-        "material \"{material}\": damage law gives fracture strain ε_f = {} ≤ onset_strain ε_d = {} at triaxiality η = {} (declared range {}..{}); eq. (12) needs ε_f > ε_d — lower onset_strain, raise min_fracture_strain, or narrow triaxiality_range",
+        "damage = ε_f {} at triaxiality η = {}: allowed ε_f > onset_strain ε_d = {} on the declared range {}..{} (eq. 12 needs ε_f > ε_d) — lower onset_strain, raise min_fracture_strain, or narrow triaxiality_range",
         fmt_num(*eps_f),
-        onset,
         fmt_num(*eta),
+        onset,
         fmt_num(range.0),
         fmt_num(range.1)
     )]
     FractureStrainBelowOnset {
-        /// Name of the material.
-        material: String,
         /// Standard triaxiality σ_m/σ_eq at which ε_f is smallest.
         eta: f64,
         /// The fracture strain there (after the floor, if any).
@@ -510,6 +486,20 @@ pub enum MaterialError {
         /// The declared triaxiality range.
         range: (f64, f64),
     },
+}
+
+impl From<MaterialError> for Invalid {
+    fn from(e: MaterialError) -> Self {
+        match e {
+            MaterialError::Field(i) => i,
+            other => {
+                let text = other.to_string();
+                let rest = text.strip_prefix("damage = ").unwrap_or(&text);
+                let (value, allowed) = rest.split_once(": ").unwrap_or((rest, ""));
+                Invalid::new("damage", value, allowed)
+            }
+        }
+    }
 }
 
 /// Formats a number with at most 4 decimals, trailing zeros dropped (`-1.2`, `0.35`, `1`).
@@ -528,158 +518,133 @@ fn fmt_num(x: f64) -> String {
 /// fracture strain (after its floor, if any) is ≤ 0, or not above the onset strain, anywhere
 /// on its declared triaxiality range, scanned at [`TRIAXIALITY_SCAN_POINTS`] points at the
 /// reference strain rate and the material's own T*.
-pub fn validate(name: &str, spec: &MaterialSpec) -> Result<(), MaterialError> {
-    let field_err = |field: &'static str, value: f64, allowed: &'static str| {
-        Err(MaterialError::InvalidField {
-            material: name.to_string(),
-            field,
-            value,
-            allowed,
-        })
-    };
-    // `!(x > 0.0)` is used on purpose: it also refuses NaN.
-    if !(spec.density > 0.0 && spec.density.is_finite()) {
-        return field_err("density", spec.density, "finite and > 0 (kg/m³)");
-    }
-    if !(spec.youngs_modulus > 0.0 && spec.youngs_modulus.is_finite()) {
-        return field_err("youngs_modulus", spec.youngs_modulus, "finite and > 0 (Pa)");
-    }
-    if !(spec.poisson_ratio >= 0.0 && spec.poisson_ratio < 0.5) {
-        return field_err(
-            "poisson_ratio",
-            spec.poisson_ratio,
-            "in [0, 0.5) (0.5 is incompressible: K would be infinite)",
-        );
-    }
-    if !(spec.temperature > 0.0 && spec.temperature.is_finite()) {
-        return field_err("temperature", spec.temperature, "finite and > 0 (K)");
-    }
+pub fn validate(spec: &MaterialSpec) -> Result<(), MaterialError> {
+    positive("density", spec.density, "kg/m³")?;
+    positive("youngs_modulus", spec.youngs_modulus, "Pa")?;
+    // `!(x < 0.5)` style comparisons also refuse NaN.
+    ensure(
+        spec.poisson_ratio >= 0.0 && spec.poisson_ratio < 0.5,
+        "poisson_ratio",
+        spec.poisson_ratio,
+        "allowed [0, 0.5) (0.5 is incompressible: K would be infinite)",
+    )?;
+    positive("temperature", spec.temperature, "K")?;
     if let Plasticity::JohnsonCook(jc) = &spec.plasticity {
-        if !(jc.a >= 0.0 && jc.a.is_finite()) {
-            return field_err("plasticity.JohnsonCook.a", jc.a, "finite and ≥ 0 (Pa)");
-        }
-        if !(jc.b >= 0.0 && jc.b.is_finite()) {
-            return field_err("plasticity.JohnsonCook.b", jc.b, "finite and ≥ 0 (Pa)");
-        }
-        if !(jc.n > 0.0 && jc.n <= 1.5) {
-            return field_err("plasticity.JohnsonCook.n", jc.n, "in (0, 1.5]");
-        }
-        if !jc.c.is_finite() {
-            return field_err("plasticity.JohnsonCook.c", jc.c, "finite");
-        }
-        if !(jc.m > 0.0 && jc.m.is_finite()) {
-            return field_err(
-                "plasticity.JohnsonCook.m",
-                jc.m,
-                "finite and > 0 (m = 0 would make 1 − T*ᵐ = 0 at room temperature)",
-            );
-        }
-        if !(jc.t_room > 0.0 && jc.t_room.is_finite()) {
-            return field_err(
-                "plasticity.JohnsonCook.t_room",
-                jc.t_room,
-                "finite and > 0 (K)",
-            );
-        }
-        if !(jc.t_melt > jc.t_room && jc.t_melt.is_finite()) {
-            return field_err(
-                "plasticity.JohnsonCook.t_melt",
-                jc.t_melt,
-                "finite and > t_room (K)",
-            );
-        }
-        if !(jc.ref_strain_rate > 0.0 && jc.ref_strain_rate.is_finite()) {
-            return field_err(
-                "plasticity.JohnsonCook.ref_strain_rate",
-                jc.ref_strain_rate,
-                "finite and > 0 (s⁻¹)",
-            );
-        }
+        validate_johnson_cook(jc)?;
     }
     if let Some(law) = &spec.damage {
-        let finite = [
-            ("damage.d1", law.d1),
-            ("damage.d2", law.d2),
-            ("damage.d3", law.d3),
-            ("damage.d4", law.d4),
-            ("damage.d5", law.d5),
-        ];
-        for (field, value) in finite {
-            if !value.is_finite() {
-                return field_err(field, value, "finite");
+        validate_damage(spec, law)?;
+    }
+    Ok(())
+}
+
+/// The Johnson-Cook flow-stress constants.
+fn validate_johnson_cook(jc: &JohnsonCook) -> Result<(), Invalid> {
+    let f = |name: &str| format!("plasticity.JohnsonCook.{name}");
+    non_negative(&f("a"), jc.a, "Pa")?;
+    non_negative(&f("b"), jc.b, "Pa")?;
+    ensure(jc.n > 0.0 && jc.n <= 1.5, &f("n"), jc.n, "allowed (0, 1.5]")?;
+    ensure(jc.c.is_finite(), &f("c"), jc.c, "allowed finite")?;
+    ensure(
+        jc.m > 0.0 && jc.m.is_finite(),
+        &f("m"),
+        jc.m,
+        "allowed finite and > 0 (m = 0 would make 1 − T*ᵐ = 0 at room temperature)",
+    )?;
+    positive(&f("t_room"), jc.t_room, "K")?;
+    ensure(
+        jc.t_melt > jc.t_room && jc.t_melt.is_finite(),
+        &f("t_melt"),
+        jc.t_melt,
+        "allowed finite and > t_room (K)",
+    )?;
+    positive(&f("ref_strain_rate"), jc.ref_strain_rate, "s⁻¹")
+}
+
+/// The damage law: its constants, and for the Johnson-Cook criteria the fracture strain
+/// scanned over the declared triaxiality range.
+fn validate_damage(spec: &MaterialSpec, law: &DamageLaw) -> Result<(), MaterialError> {
+    for (field, value) in [
+        ("damage.d1", law.d1),
+        ("damage.d2", law.d2),
+        ("damage.d3", law.d3),
+        ("damage.d4", law.d4),
+        ("damage.d5", law.d5),
+    ] {
+        ensure(value.is_finite(), field, value, "allowed finite")?;
+    }
+    non_negative("damage.onset_strain", law.onset_strain, "")?;
+    ensure(
+        law.critical_damage > 0.0 && law.critical_damage <= 1.0,
+        "damage.critical_damage",
+        law.critical_damage,
+        "allowed (0, 1]",
+    )?;
+    let (lo, hi) = law.triaxiality_range;
+    ensure(
+        lo.is_finite() && hi.is_finite() && lo < hi,
+        "damage.triaxiality_range",
+        format!("{}..{}", fmt_num(lo), fmt_num(hi)),
+        "allowed two finite numbers with lo < hi",
+    )?;
+    if let Some(floor) = law.min_fracture_strain {
+        positive("damage.min_fracture_strain", floor, "")?;
+    }
+    match law.criterion {
+        DamageCriterion::CockcroftLatham { c } => {
+            ensure(
+                c > 0.0 && c.is_finite(),
+                "damage.criterion.CockcroftLatham.c",
+                c,
+                "allowed finite and > 0 (the uniaxial tensile fracture strain)",
+            )?;
+            // D₁–D₅ and the triaxiality range are not used.
+            return Ok(());
+        }
+        DamageCriterion::TriaxialityCutoff { eta_c } => {
+            ensure(
+                eta_c.is_finite() && eta_c < hi,
+                "damage.criterion.TriaxialityCutoff.eta_c",
+                eta_c,
+                "allowed finite and below the upper end of triaxiality_range",
+            )?;
+        }
+        DamageCriterion::JohnsonCook => {}
+    }
+    // A Johnson-Cook criterion without its constants: ε_f = 0 everywhere.
+    ensure(
+        law.d1 != 0.0 || law.d2 != 0.0 || law.min_fracture_strain.is_some(),
+        "damage.d1",
+        "0 with d2 = 0",
+        "the constants of the Johnson-Cook fracture strain (13): ε_f = [D1 + D2 exp(D3 η)]·… is 0 \
+         without D1 or D2; give D1–D5 or use CockcroftLatham(c: ...)",
+    )?;
+    let t_star = spec.homologous_temperature();
+    let (eta, eps_f) = law
+        .scan_points(TRIAXIALITY_SCAN_POINTS)
+        .map(|eta| (eta, law.fracture_strain(eta, 1.0, t_star)))
+        .fold((lo, f64::INFINITY), |worst, p| {
+            // A NaN ε_f counts as the worst point.
+            if p.1.is_nan() || p.1 < worst.1 {
+                p
+            } else {
+                worst
             }
-        }
-        if !(law.onset_strain >= 0.0 && law.onset_strain.is_finite()) {
-            return field_err("damage.onset_strain", law.onset_strain, "finite and ≥ 0");
-        }
-        if !(law.critical_damage > 0.0 && law.critical_damage <= 1.0) {
-            return field_err("damage.critical_damage", law.critical_damage, "in (0, 1]");
-        }
-        let (lo, hi) = law.triaxiality_range;
-        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(MaterialError::InvalidRange {
-                material: name.to_string(),
-                field: "damage.triaxiality_range",
-                range: law.triaxiality_range,
-            });
-        }
-        if let Some(floor) = law.min_fracture_strain
-            && !(floor > 0.0 && floor.is_finite())
-        {
-            return field_err("damage.min_fracture_strain", floor, "finite and > 0");
-        }
-        match law.criterion {
-            DamageCriterion::CockcroftLatham { c } => {
-                if !(c > 0.0 && c.is_finite()) {
-                    return field_err(
-                        "damage.criterion.CockcroftLatham.c",
-                        c,
-                        "finite and > 0 (the uniaxial tensile fracture strain)",
-                    );
-                }
-                // D₁–D₅ and the triaxiality range are not used.
-                return Ok(());
-            }
-            DamageCriterion::TriaxialityCutoff { eta_c } => {
-                if !(eta_c.is_finite() && eta_c < hi) {
-                    return field_err(
-                        "damage.criterion.TriaxialityCutoff.eta_c",
-                        eta_c,
-                        "finite and below the upper end of triaxiality_range",
-                    );
-                }
-            }
-            DamageCriterion::JohnsonCook => {}
-        }
-        let t_star = spec.homologous_temperature();
-        let (eta, eps_f) = law
-            .scan_points(TRIAXIALITY_SCAN_POINTS)
-            .map(|eta| (eta, law.fracture_strain(eta, 1.0, t_star)))
-            .fold((lo, f64::INFINITY), |worst, p| {
-                // A NaN ε_f counts as the worst point.
-                if p.1.is_nan() || p.1 < worst.1 {
-                    p
-                } else {
-                    worst
-                }
-            });
-        if eps_f.is_nan() || eps_f <= 0.0 {
-            return Err(MaterialError::NonPositiveFractureStrain {
-                material: name.to_string(),
-                eta,
-                eps_f,
-                range: law.triaxiality_range,
-            });
-        }
-        if eps_f <= law.onset_strain {
-            return Err(MaterialError::FractureStrainBelowOnset {
-                material: name.to_string(),
-                eta,
-                eps_f,
-                onset: law.onset_strain,
-                range: law.triaxiality_range,
-            });
-        }
+        });
+    if eps_f.is_nan() || eps_f <= 0.0 {
+        return Err(MaterialError::NonPositiveFractureStrain {
+            eta,
+            eps_f,
+            range: law.triaxiality_range,
+        });
+    }
+    if eps_f <= law.onset_strain {
+        return Err(MaterialError::FractureStrainBelowOnset {
+            eta,
+            eps_f,
+            onset: law.onset_strain,
+            range: law.triaxiality_range,
+        });
     }
     Ok(())
 }
@@ -1097,15 +1062,9 @@ mod tests {
                 assert!(eps_f < 0.0, "{sign:?} η={eta}: ε_f = {eps_f}");
             }
             spec.damage = Some(l.clone());
-            let err = validate("pure_mg_paper", &spec).unwrap_err();
+            let err = validate(&spec).unwrap_err();
             match &err {
-                MaterialError::NonPositiveFractureStrain {
-                    material,
-                    eta,
-                    eps_f,
-                    range,
-                } => {
-                    assert_eq!(material, "pure_mg_paper");
+                MaterialError::NonPositiveFractureStrain { eta, eps_f, range } => {
                     assert_eq!(*range, (-1.0, 1.0));
                     // Worst point: ε_f(η) = 0.0205 − 1.782 e^{0.421} at the compressive or
                     // tensile end, depending on the convention.
@@ -1119,8 +1078,15 @@ mod tests {
                 other => panic!("unexpected error {other:?}"),
             }
             let text = err.to_string();
-            assert!(text.starts_with("material \"pure_mg_paper\": damage law gives fracture strain ε_f = -2.6943 ≤ 0 at triaxiality η = "), "{text}");
-            assert!(text.contains("(declared range -1..1)"), "{text}");
+            assert!(
+                text.starts_with("damage = ε_f -2.6943 at triaxiality η = "),
+                "{text}"
+            );
+            assert!(text.contains("declared range -1..1"), "{text}");
+            let inv = Invalid::from(err.clone());
+            assert_eq!(inv.field, "damage");
+            assert!(inv.value.starts_with("ε_f -2.6943"), "{inv:?}");
+            assert!(inv.allowed.starts_with("allowed ε_f > 0"), "{inv:?}");
             assert!(text.contains("set min_fracture_strain"), "{text}");
         }
     }
@@ -1128,7 +1094,7 @@ mod tests {
     #[test]
     fn validate_library() {
         for (name, spec) in library() {
-            let result = validate(name, &spec);
+            let result = validate(&spec);
             if name == "pure_mg_paper" {
                 assert!(result.is_err());
             } else {
@@ -1143,7 +1109,7 @@ mod tests {
                 TriaxialitySign::Standard => TriaxialitySign::Paper,
                 TriaxialitySign::Paper => TriaxialitySign::Standard,
             };
-            assert_eq!(validate(name, &spec), Ok(()), "{name} flipped");
+            assert_eq!(validate(&spec), Ok(()), "{name} flipped");
         }
     }
 
@@ -1153,7 +1119,7 @@ mod tests {
         let l = spec.damage.as_mut().unwrap();
         l.min_fracture_strain = None;
         l.triaxiality_range = (-1.0, 2.0);
-        let err = validate("mg", &spec).unwrap_err();
+        let err = validate(&spec).unwrap_err();
         match err {
             MaterialError::NonPositiveFractureStrain { eta, eps_f, .. } => {
                 assert_eq!(eta, 2.0);
@@ -1162,18 +1128,18 @@ mod tests {
             other => panic!("unexpected {other:?}"),
         }
         spec.damage.as_mut().unwrap().triaxiality_range = (-1.0, 1.1);
-        assert_eq!(validate("mg", &spec), Ok(()));
+        assert_eq!(validate(&spec), Ok(()));
         let l = spec.damage.as_mut().unwrap();
         l.triaxiality_range = (-1.0, 2.0);
         l.min_fracture_strain = Some(0.02);
-        assert_eq!(validate("mg", &spec), Ok(()));
+        assert_eq!(validate(&spec), Ok(()));
     }
 
     #[test]
     fn validate_fracture_below_onset() {
         let mut spec = get("armco_iron_jc1985");
         spec.damage.as_mut().unwrap().onset_strain = 2.0;
-        let err = validate("armco", &spec).unwrap_err();
+        let err = validate(&spec).unwrap_err();
         assert!(matches!(
             err,
             MaterialError::FractureStrainBelowOnset { eta, .. } if eta == 1.0
@@ -1182,12 +1148,11 @@ mod tests {
     }
 
     fn expect_field_error(spec: &MaterialSpec, field: &str, value_text: &str) {
-        let err = validate("test_mat", spec).unwrap_err();
+        let err = validate(spec).unwrap_err();
         let text = err.to_string();
-        assert!(text.contains("material \"test_mat\""), "{text}");
-        assert!(text.contains(field), "{text}");
+        assert!(text.starts_with(field), "{text}");
         assert!(text.contains(value_text), "{text}");
-        assert!(text.contains("must be"), "{text}");
+        assert!(text.contains(": allowed "), "{text}");
     }
 
     #[test]
@@ -1196,34 +1161,32 @@ mod tests {
 
         let mut s = good.clone();
         s.poisson_ratio = 0.5;
-        expect_field_error(&s, "poisson_ratio", "= 0.5 ");
+        expect_field_error(&s, "poisson_ratio", "= 0.5:");
         assert!(matches!(
-            validate("test_mat", &s),
-            Err(MaterialError::InvalidField { field: "poisson_ratio", value, .. }) if value == 0.5
+            validate(&s),
+            Err(MaterialError::Field(Invalid { field, value, .. }))
+                if field == "poisson_ratio" && value == "0.5"
         ));
 
         let mut s = good.clone();
         s.density = -1780.0;
-        expect_field_error(&s, "density", "= -1780 ");
+        expect_field_error(&s, "density", "= -1780:");
 
         let mut s = good.clone();
         s.damage.as_mut().unwrap().triaxiality_range = (1.0, -1.0);
-        expect_field_error(&s, "damage.triaxiality_range", "= 1..-1 ");
+        expect_field_error(&s, "damage.triaxiality_range", "= 1..-1:");
         assert!(matches!(
-            validate("test_mat", &s),
-            Err(MaterialError::InvalidRange {
-                range: (1.0, -1.0),
-                ..
-            })
+            validate(&s),
+            Err(MaterialError::Field(Invalid { field, .. })) if field == "damage.triaxiality_range"
         ));
 
         let mut s = good.clone();
         s.youngs_modulus = 0.0;
-        expect_field_error(&s, "youngs_modulus", "= 0 ");
+        expect_field_error(&s, "youngs_modulus", "= 0:");
 
         let mut s = good.clone();
         s.density = f64::NAN;
-        expect_field_error(&s, "density", "NaN");
+        expect_field_error(&s, "density", "= NaN:");
 
         let set_jc = |f: fn(&mut JohnsonCook)| {
             let mut s = good.clone();
@@ -1235,41 +1198,74 @@ mod tests {
         expect_field_error(
             &set_jc(|jc| jc.a = -1.0),
             "plasticity.JohnsonCook.a",
-            "= -1 ",
+            "= -1:",
         );
         expect_field_error(
             &set_jc(|jc| jc.b = -2.0),
             "plasticity.JohnsonCook.b",
-            "= -2 ",
+            "= -2:",
         );
-        expect_field_error(&set_jc(|jc| jc.n = 0.0), "plasticity.JohnsonCook.n", "= 0 ");
+        expect_field_error(&set_jc(|jc| jc.n = 0.0), "plasticity.JohnsonCook.n", "= 0:");
         expect_field_error(
             &set_jc(|jc| jc.n = 1.6),
             "plasticity.JohnsonCook.n",
-            "= 1.6 ",
+            "= 1.6:",
         );
         expect_field_error(
             &set_jc(|jc| jc.t_melt = 293.0),
             "plasticity.JohnsonCook.t_melt",
-            "= 293 ",
+            "= 293:",
         );
-        expect_field_error(&set_jc(|jc| jc.m = 0.0), "plasticity.JohnsonCook.m", "= 0 ");
+        expect_field_error(&set_jc(|jc| jc.m = 0.0), "plasticity.JohnsonCook.m", "= 0:");
 
         let mut s = good.clone();
         s.damage.as_mut().unwrap().critical_damage = 1.5;
-        expect_field_error(&s, "damage.critical_damage", "= 1.5 ");
+        expect_field_error(&s, "damage.critical_damage", "= 1.5:");
         let mut s = good.clone();
         s.damage.as_mut().unwrap().critical_damage = 0.0;
-        expect_field_error(&s, "damage.critical_damage", "= 0 ");
+        expect_field_error(&s, "damage.critical_damage", "= 0:");
         let mut s = good.clone();
         s.damage.as_mut().unwrap().min_fracture_strain = Some(-0.1);
-        expect_field_error(&s, "damage.min_fracture_strain", "= -0.1 ");
+        expect_field_error(&s, "damage.min_fracture_strain", "= -0.1:");
 
         // Elastic materials without damage are fine.
         let mut s = good.clone();
         s.plasticity = Plasticity::Elastic;
         s.damage = None;
-        assert_eq!(validate("test_mat", &s), Ok(()));
+        assert_eq!(validate(&s), Ok(()));
+    }
+
+    /// A Johnson-Cook damage law without its constants (D1 = D2 = 0, the defaults) is refused
+    /// by name, not by the fracture-strain scan; Cockcroft-Latham needs a positive C.
+    #[test]
+    fn damage_criterion_without_constants_is_refused() {
+        let mut s = get("armco_iron_jc1985");
+        let l = s.damage.as_mut().unwrap();
+        (l.d1, l.d2, l.d3, l.d4, l.d5) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let e = validate(&s).unwrap_err().to_string();
+        assert!(e.starts_with("damage.d1 = 0 with d2 = 0:"), "{e}");
+        assert!(e.contains("CockcroftLatham"), "{e}");
+        let l = s.damage.as_mut().unwrap();
+        l.criterion = DamageCriterion::TriaxialityCutoff { eta_c: -1.0 / 3.0 };
+        assert!(
+            validate(&s)
+                .unwrap_err()
+                .to_string()
+                .starts_with("damage.d1")
+        );
+        let l = s.damage.as_mut().unwrap();
+        l.criterion = DamageCriterion::CockcroftLatham { c: 0.0 };
+        let e = validate(&s).unwrap_err().to_string();
+        assert!(
+            e.starts_with("damage.criterion.CockcroftLatham.c = 0:"),
+            "{e}"
+        );
+        l_set_c(&mut s, 0.3);
+        assert_eq!(validate(&s), Ok(()));
+    }
+
+    fn l_set_c(s: &mut MaterialSpec, c: f64) {
+        s.damage.as_mut().unwrap().criterion = DamageCriterion::CockcroftLatham { c };
     }
 
     #[test]
@@ -1415,7 +1411,7 @@ mod tests {
         assert_eq!(l.triaxiality_range, (-1.0, 1.0));
         assert_eq!(l.min_fracture_strain, None);
         assert_eq!(l.triaxiality_sign, TriaxialitySign::Standard);
-        assert_eq!(validate("ron_mg", &spec), Ok(()));
+        assert_eq!(validate(&spec), Ok(()));
 
         let minimal: MaterialSpec = ron::from_str(
             r#"(source: "s", density: 1.0, youngs_modulus: 1.0, poisson_ratio: 0.0)"#,

@@ -4,7 +4,9 @@
 //! the file, the line, the field, the value and what is allowed. `--set path=value`
 //! overrides act on the parsed scene (dotted path; list items by index or by `name`).
 
+use crate::error::{Invalid, ensure, range};
 use crate::materials::{self, MaterialSpec};
+use glam::DVec2;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -32,8 +34,8 @@ pub enum SceneError {
         /// Message.
         message: String,
     },
-    /// A value out of its allowed range.
-    #[error("{file}:{line}: `{field}` = {value}: {allowed}")]
+    /// A value a check refuses ([`crate::error::Invalid`] with its file and line).
+    #[error("{file}:{line}: {field} = {value}: {allowed}")]
     Invalid {
         /// File.
         file: String,
@@ -45,18 +47,6 @@ pub enum SceneError {
         value: String,
         /// What is allowed.
         allowed: String,
-    },
-    /// A material the engine refuses (e.g. a damage law with ε_f ≤ 0).
-    #[error("{file}:{line}: `{field}`: {message}")]
-    Material {
-        /// File.
-        file: String,
-        /// Line of the material entry.
-        line: usize,
-        /// Dotted field path.
-        field: String,
-        /// The material error.
-        message: String,
     },
     /// A `--set` override that does not apply.
     #[error("--set {key}={value}: {message}")]
@@ -176,6 +166,84 @@ pub enum Shape {
         /// Outer radius, m.
         outer_radius: f64,
     },
+}
+
+impl Shape {
+    /// The bounding box (min, max), m.
+    pub fn bounds(&self) -> ((f64, f64), (f64, f64)) {
+        match self {
+            Shape::Rectangle(r) => (r.min, r.max),
+            Shape::RectangleWithHole { outer, .. } => (outer.min, outer.max),
+            Shape::Annulus {
+                centre,
+                outer_radius,
+                ..
+            } => (
+                (centre.0 - outer_radius, centre.1 - outer_radius),
+                (centre.0 + outer_radius, centre.1 + outer_radius),
+            ),
+        }
+    }
+
+    /// Whether `p` lies strictly inside the shape's material (a point on its edge, or on the
+    /// edge of a can's hole, does not).
+    pub fn covers(&self, p: DVec2) -> bool {
+        let inside = |r: &Rect| p.x > r.min.0 && p.x < r.max.0 && p.y > r.min.1 && p.y < r.max.1;
+        match self {
+            Shape::Rectangle(r) => inside(r),
+            Shape::RectangleWithHole { outer, hole } => inside(outer) && !hole.contains(p.x, p.y),
+            Shape::Annulus {
+                centre,
+                inner_radius,
+                outer_radius,
+            } => {
+                let r = p.distance(DVec2::new(centre.0, centre.1));
+                r > *inner_radius && r < *outer_radius
+            }
+        }
+    }
+}
+
+/// Lattice points (square, spacing dx, centres offset by dx/2) filling a shape.
+pub fn lattice(shape: &Shape, dx: f64) -> Vec<DVec2> {
+    let fill = |min: (f64, f64), max: (f64, f64), keep: &dyn Fn(DVec2) -> bool| {
+        let nx = ((max.0 - min.0) / dx + 1e-6).floor() as usize;
+        let ny = ((max.1 - min.1) / dx + 1e-6).floor() as usize;
+        // Centre the lattice when the size is not a whole number of spacings.
+        let ox = min.0 + 0.5 * ((max.0 - min.0) - nx as f64 * dx);
+        let oy = min.1 + 0.5 * ((max.1 - min.1) - ny as f64 * dx);
+        let mut pts = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let p = DVec2::new(ox + (i as f64 + 0.5) * dx, oy + (j as f64 + 0.5) * dx);
+                if keep(p) {
+                    pts.push(p);
+                }
+            }
+        }
+        pts
+    };
+    match shape {
+        Shape::Rectangle(r) => fill(r.min, r.max, &|_| true),
+        Shape::RectangleWithHole { outer, hole } => fill(outer.min, outer.max, &|p| {
+            !(p.x > hole.min.0 && p.x < hole.max.0 && p.y > hole.min.1 && p.y < hole.max.1)
+        }),
+        Shape::Annulus {
+            centre,
+            inner_radius,
+            outer_radius,
+        } => {
+            let c = DVec2::new(centre.0, centre.1);
+            fill(
+                (centre.0 - outer_radius, centre.1 - outer_radius),
+                (centre.0 + outer_radius, centre.1 + outer_radius),
+                &|p| {
+                    let r = (p - c).length();
+                    r >= *inner_radius && r <= *outer_radius
+                },
+            )
+        }
+    }
 }
 
 /// Initial velocity of a body.
@@ -663,7 +731,7 @@ pub fn load_str(
     for (k, v) in overrides {
         scene = apply_override(&scene, k, v)?;
     }
-    let materials = validate(&scene, file, text, !overrides.is_empty())?;
+    let materials = validate(&scene).map_err(|e| located(e, file, text, !overrides.is_empty()))?;
     Ok(LoadedScene {
         scene,
         file: file.to_string(),
@@ -744,362 +812,579 @@ pub fn apply_override(scene: &Scene, key: &str, value: &str) -> Result<Scene, Sc
     serde_json::from_value(root).map_err(|e| err(e.to_string()))
 }
 
-/// Best-effort line of a dotted field path in the source text (1-based; 0 if not found).
+/// Best-effort line of a dotted field path in the source text (1-based): the line of its
+/// deepest part found in order (a library material's fields are not in the file: the
+/// entry's line); 0 if not even the first part is there.
 fn locate(text: &str, field: &str) -> usize {
     let mut pos = 0usize;
+    let mut found = false;
     for part in field.split('.') {
         let name = part.split('[').next().unwrap_or(part);
         if name.parse::<usize>().is_ok() {
             continue;
         }
         let pat = format!("{name}:");
-        match text[pos..].find(&pat) {
-            Some(off) => pos += off,
-            None => {
-                let quoted = format!("\"{name}\"");
-                match text[pos..].find(&quoted) {
-                    Some(off) => pos += off,
-                    None => return 0,
-                }
+        let quoted = format!("\"{name}\"");
+        match text[pos..].find(&pat).or_else(|| text[pos..].find(&quoted)) {
+            Some(off) => {
+                pos += off;
+                found = true;
             }
+            None => break,
         }
     }
-    text[..pos].matches('\n').count() + 1
-}
-
-struct Checker<'a> {
-    file: &'a str,
-    text: &'a str,
-    overridden: bool,
-}
-
-impl Checker<'_> {
-    fn fail(&self, field: &str, value: impl std::fmt::Display, allowed: &str) -> SceneError {
-        let line = locate(self.text, field);
-        SceneError::Invalid {
-            file: if self.overridden {
-                format!("{} (after --set)", self.file)
-            } else {
-                self.file.to_string()
-            },
-            line,
-            field: field.to_string(),
-            value: value.to_string(),
-            allowed: allowed.to_string(),
-        }
+    if found {
+        text[..pos].matches('\n').count() + 1
+    } else {
+        0
     }
-    fn range(
-        &self,
-        field: &str,
-        v: f64,
-        lo: f64,
-        hi: f64,
-        incl_lo: bool,
-    ) -> Result<(), SceneError> {
-        let ok_lo = if incl_lo { v >= lo } else { v > lo };
-        if v.is_finite() && ok_lo && v <= hi {
-            Ok(())
+}
+
+/// The refusal `e` with its file and line.
+fn located(e: Invalid, file: &str, text: &str, overridden: bool) -> SceneError {
+    SceneError::Invalid {
+        file: if overridden {
+            format!("{file} (after --set)")
         } else {
-            let b = if incl_lo { "[" } else { "(" };
-            Err(self.fail(field, v, &format!("allowed {b}{lo}, {hi}]")))
-        }
-    }
-    fn rect(&self, field: &str, r: &Rect) -> Result<(), SceneError> {
-        let vals = [r.min.0, r.min.1, r.max.0, r.max.1];
-        if vals.iter().any(|v| !v.is_finite()) || r.min.0 >= r.max.0 || r.min.1 >= r.max.1 {
-            return Err(self.fail(
-                field,
-                format!("{:?}", r),
-                "finite corners with min < max in x and y",
-            ));
-        }
-        Ok(())
+            file.to_string()
+        },
+        line: locate(text, &e.field),
+        field: e.field,
+        value: e.value,
+        allowed: e.allowed,
     }
 }
 
-fn validate(
-    scene: &Scene,
-    file: &str,
-    text: &str,
-    overridden: bool,
-) -> Result<BTreeMap<String, MaterialSpec>, SceneError> {
-    let c = Checker {
-        file,
-        text,
-        overridden,
-    };
-    let n = &scene.numerics;
-    c.range("numerics.dx", n.dx, 0.0, 1.0, false)?;
-    c.range("numerics.h_over_dx", n.h_over_dx, 1.0, 3.0, true)?;
-    c.range("numerics.cfl", n.cfl, 0.0, 1.0, false)?;
-    c.range("numerics.alpha", n.alpha, 0.0, 10.0, true)?;
-    c.range("numerics.beta", n.beta, 0.0, 10.0, true)?;
-    c.range("numerics.art_stress_eps", n.art_stress_eps, 0.0, 1.0, true)?;
-    c.range("numerics.art_stress_n", n.art_stress_n, 1.0, 12.0, true)?;
-    c.range("numerics.skin_over_dx", n.skin_over_dx, 0.0, 2.0, true)?;
-    c.range(
-        "numerics.density_diffusion",
-        n.density_diffusion,
-        0.0,
-        1.0,
-        true,
-    )?;
-    c.range(
-        "numerics.damage_smoothing",
-        n.damage_smoothing,
-        0.0,
-        1.0,
-        true,
-    )?;
-    if n.body_interface == BodyInterface::Bonded && n.gradient_correction {
-        return Err(c.fail(
-            "numerics.gradient_correction",
-            n.gradient_correction,
-            "false with numerics.body_interface = Bonded",
-        ));
-    }
-    c.range("numerics.wall_penalty", n.wall_penalty, 0.0, 100.0, false)?;
-    c.range("numerics.debris_damping", n.debris_damping, 0.0, 2.0, true)?;
-    c.range("numerics.wall_friction", n.wall_friction, 0.0, 2.0, true)?;
-    c.range("numerics.body_friction", n.body_friction, 0.0, 2.0, true)?;
-    c.range(
-        "numerics.wall_range_over_dx",
-        n.wall_range_over_dx,
-        0.1,
-        2.0,
-        true,
-    )?;
-    c.range(
-        "numerics.dt_collapse_fraction",
-        n.dt_collapse_fraction,
-        0.0,
-        1.0,
-        false,
-    )?;
-    c.range("run.end_time", scene.run.end_time, 0.0, 1e6, false)?;
-    if let Some(fi) = scene.output.frame_interval {
-        c.range("output.frame_interval", fi, 0.0, 1e6, false)?;
-    }
-    if let Some(si) = scene.output.series_interval {
-        c.range("output.series_interval", si, 0.0, 1e6, false)?;
-    }
-    check_output_renders(&c, &scene.output)?;
-    if scene.bodies.is_empty() {
-        return Err(c.fail("bodies", "[]", "at least one body"));
-    }
+/// A rectangle with finite corners and min < max in x and y.
+fn check_rect(field: &str, r: &Rect) -> Result<(), Invalid> {
+    let vals = [r.min.0, r.min.1, r.max.0, r.max.1];
+    ensure(
+        vals.iter().all(|v| v.is_finite()) && r.min.0 < r.max.0 && r.min.1 < r.max.1,
+        field,
+        format!("{r:?}"),
+        "finite corners with min < max in x and y",
+    )
+}
 
-    let mut materials = BTreeMap::new();
-    for (name, entry) in &scene.materials {
-        let field = format!("materials.{name}");
-        let (spec, label) = match entry {
-            MaterialEntry::Library(lib) => (
-                materials::lookup(lib).ok_or_else(|| {
-                    c.fail(&field, lib, "a library material (see `ecap-ecs materials`)")
-                })?,
-                format!("{name} = Library(\"{lib}\")"),
-            ),
-            MaterialEntry::Custom(spec) => (spec.clone(), name.clone()),
-        };
-        check_material(&c, &field, &label, &spec)?;
-        materials.insert(name.clone(), spec);
-    }
-
-    let mut names = std::collections::BTreeSet::new();
-    for (i, b) in scene.bodies.iter().enumerate() {
-        let f = format!("bodies.{i}");
-        if !names.insert(b.name.clone()) {
-            return Err(c.fail(&format!("{f}.name"), &b.name, "a unique body name"));
-        }
-        if !materials.contains_key(&b.material) {
-            let known: Vec<&String> = materials.keys().collect();
-            return Err(c.fail(
-                &format!("{f}.material"),
-                &b.material,
-                &format!("one of the scene's materials {known:?}"),
-            ));
-        }
-        match &b.shape {
-            Shape::Rectangle(r) => c.rect(&format!("{f}.shape"), r)?,
-            Shape::RectangleWithHole { outer, hole } => {
-                c.rect(&format!("{f}.shape.outer"), outer)?;
-                c.rect(&format!("{f}.shape.hole"), hole)?;
-                if !(outer.contains(hole.min.0, hole.min.1)
-                    && outer.contains(hole.max.0, hole.max.1))
-                {
-                    return Err(c.fail(
-                        &format!("{f}.shape.hole"),
-                        format!("{hole:?}"),
-                        "a hole inside the outer rectangle",
-                    ));
-                }
-            }
-            Shape::Annulus {
-                inner_radius,
-                outer_radius,
-                ..
-            } => {
-                c.range(
-                    &format!("{f}.shape.inner_radius"),
-                    *inner_radius,
-                    0.0,
-                    1e3,
-                    true,
-                )?;
-                if *outer_radius <= *inner_radius || !outer_radius.is_finite() {
-                    return Err(c.fail(
-                        &format!("{f}.shape.outer_radius"),
-                        outer_radius,
-                        "a finite radius larger than inner_radius",
-                    ));
-                }
-            }
-        }
-        for (k, r) in b.fixed.iter().enumerate() {
-            c.rect(&format!("{f}.fixed.{k}"), r)?;
-        }
-        if let InitialVelocity::CantileverMode1 { length, kl, .. } = &b.velocity {
-            c.range(&format!("{f}.velocity.length"), *length, 0.0, 1e3, false)?;
-            c.range(&format!("{f}.velocity.kl"), *kl, 0.0, 100.0, false)?;
-        }
-    }
-    for (i, bd) in scene.boundaries.iter().enumerate() {
-        let f = format!("boundaries.{i}");
-        if !names.insert(bd.name.clone()) {
-            return Err(c.fail(
-                &format!("{f}.name"),
-                &bd.name,
-                "a name unique among bodies and boundaries",
-            ));
-        }
-        if bd.layers == 0 || bd.layers > 8 {
-            return Err(c.fail(&format!("{f}.layers"), bd.layers, "allowed 1..=8"));
-        }
-        for (k, (a, b)) in bd.segments.iter().enumerate() {
-            let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
-            if !len.is_finite() || len < 1e-12 {
-                return Err(c.fail(
-                    &format!("{f}.segments.{k}"),
-                    format!("{:?}", (a, b)),
-                    "a segment of finite, non-zero length",
-                ));
-            }
-        }
-    }
-    if let Some(d) = &scene.die
-        && let Err(e) = crate::die::build_die(d, n.dx)
-    {
-        return Err(c.fail("die", "", &e.to_string()));
-    }
-    if let Some(p) = &scene.punch {
-        if scene.die.is_none() {
-            return Err(c.fail("punch", "(set)", "a punch needs a `die`"));
-        }
-        c.range("punch.physical_speed", p.physical_speed, 0.0, 1e4, false)?;
-        c.range(
-            "punch.simulated_speed",
-            p.simulated_speed,
-            p.physical_speed,
-            1e3,
-            true,
-        )?;
-        c.range("punch.ramp_time", p.ramp_time, 0.0, 1e3, true)?;
-        c.range("punch.stroke", p.stroke, 0.0, 10.0, false)?;
-        if p.layers == 0 || p.layers > 8 {
-            return Err(c.fail("punch.layers", p.layers, "allowed 1..=8"));
-        }
-    }
-    if let Some(p) = &scene.probes {
-        if scene.die.is_none() {
-            return Err(c.fail(
-                "probes",
-                "(set)",
-                "probes are placed in a `die`'s exit channel",
-            ));
-        }
-        if !scene.bodies.iter().any(|b| b.name == p.body) {
-            return Err(c.fail("probes.body", &p.body, "the name of a body"));
-        }
-        if p.count == 0 || p.count > 1000 {
-            return Err(c.fail("probes.count", p.count, "allowed 1..=1000"));
-        }
-        c.range("probes.first", p.first, 0.0, 10.0, true)?;
-        c.range("probes.last", p.last, p.first, 10.0, true)?;
-        c.range("probes.lateral", p.lateral, 0.0, 1.0, true)?;
-        c.range("probes.radius", p.radius, 0.0, 1.0, false)?;
-    }
-    let tracked: std::collections::BTreeSet<&str> =
-        scene.tracked.iter().map(|t| t.name.as_str()).collect();
-    for (i, m) in scene.measure.iter().enumerate() {
-        let f = format!("measure.{i}");
-        match m {
-            Measure::Period { point, axis, .. } | Measure::Amplitude { point, axis, .. } => {
-                if !tracked.contains(point.as_str()) {
-                    return Err(c.fail(
-                        &format!("{f}.point"),
-                        point,
-                        &format!("a tracked point {tracked:?}"),
-                    ));
-                }
-                if !matches!(axis, Quantity::X | Quantity::Y) {
-                    return Err(c.fail(&format!("{f}.axis"), format!("{axis:?}"), "X or Y"));
-                }
-            }
-            Measure::RegionMean { region, window, .. } => {
-                c.rect(&format!("{f}.region"), region)?;
-                if window.0 >= window.1 || !window.0.is_finite() || !window.1.is_finite() {
-                    return Err(c.fail(&format!("{f}.window"), format!("{window:?}"), "t0 < t1"));
-                }
-            }
-        }
-    }
+/// Checks a parsed scene (the idiom of [`crate::error`]) and resolves its materials. The
+/// parts run in the order of the file: numerics, run and output, materials, bodies,
+/// boundaries, die and punch, probes, measurements.
+fn validate(scene: &Scene) -> Result<BTreeMap<String, MaterialSpec>, Invalid> {
+    check_numerics(&scene.numerics)?;
+    range("run.end_time", scene.run.end_time, 0.0, 1e6, false)?;
+    check_output(&scene.output)?;
+    let materials = check_materials(&scene.materials)?;
+    check_bodies(scene, &materials)?;
+    check_boundaries(scene)?;
+    let die = check_die_and_punch(scene)?;
+    check_layout(scene, die.as_ref())?;
+    check_probes(scene)?;
+    check_measures(scene)?;
     Ok(materials)
 }
 
-/// The fields of `output.maps` and `output.animations` are frame fields; the window is a
-/// finite box.
-fn check_output_renders(c: &Checker, out: &OutputSpec) -> Result<(), SceneError> {
+/// Every numerical parameter within its range.
+fn check_numerics(n: &Numerics) -> Result<(), Invalid> {
+    for (field, v, lo, hi, incl_lo) in [
+        ("numerics.dx", n.dx, 0.0, 1.0, false),
+        ("numerics.h_over_dx", n.h_over_dx, 1.0, 3.0, true),
+        ("numerics.cfl", n.cfl, 0.0, 1.0, false),
+        ("numerics.alpha", n.alpha, 0.0, 10.0, true),
+        ("numerics.beta", n.beta, 0.0, 10.0, true),
+        ("numerics.art_stress_eps", n.art_stress_eps, 0.0, 1.0, true),
+        ("numerics.art_stress_n", n.art_stress_n, 1.0, 12.0, true),
+        ("numerics.skin_over_dx", n.skin_over_dx, 0.0, 2.0, true),
+        (
+            "numerics.density_diffusion",
+            n.density_diffusion,
+            0.0,
+            1.0,
+            true,
+        ),
+        (
+            "numerics.damage_smoothing",
+            n.damage_smoothing,
+            0.0,
+            1.0,
+            true,
+        ),
+    ] {
+        range(field, v, lo, hi, incl_lo)?;
+    }
+    ensure(
+        !(n.body_interface == BodyInterface::Bonded && n.gradient_correction),
+        "numerics.gradient_correction",
+        n.gradient_correction,
+        "false with numerics.body_interface = Bonded",
+    )?;
+    for (field, v, lo, hi, incl_lo) in [
+        ("numerics.wall_penalty", n.wall_penalty, 0.0, 100.0, false),
+        ("numerics.debris_damping", n.debris_damping, 0.0, 2.0, true),
+        ("numerics.wall_friction", n.wall_friction, 0.0, 2.0, true),
+        ("numerics.body_friction", n.body_friction, 0.0, 2.0, true),
+        (
+            "numerics.wall_range_over_dx",
+            n.wall_range_over_dx,
+            0.1,
+            2.0,
+            true,
+        ),
+        (
+            "numerics.dt_collapse_fraction",
+            n.dt_collapse_fraction,
+            0.0,
+            1.0,
+            false,
+        ),
+    ] {
+        range(field, v, lo, hi, incl_lo)?;
+    }
+    Ok(())
+}
+
+/// The intervals, and the fields of `output.maps` and `output.animations` are frame fields;
+/// the window is a finite box.
+fn check_output(out: &OutputSpec) -> Result<(), Invalid> {
+    if let Some(fi) = out.frame_interval {
+        range("output.frame_interval", fi, 0.0, 1e6, false)?;
+    }
+    if let Some(si) = out.series_interval {
+        range("output.series_interval", si, 0.0, 1e6, false)?;
+    }
     let names = crate::render::map_field_names();
     for (key, list) in [
         ("output.maps", &out.maps),
         ("output.animations", &out.animations),
     ] {
         for (k, f) in list.iter().enumerate() {
-            if !names.contains(&f.as_str()) {
-                return Err(c.fail(
-                    &format!("{key}.{k}"),
-                    format!("{f:?}"),
-                    &format!("a frame field: {}", names.join(", ")),
-                ));
-            }
+            ensure(
+                names.contains(&f.as_str()),
+                &format!("{key}.{k}"),
+                format!("{f:?}"),
+                format!("a frame field: {}", names.join(", ")),
+            )?;
         }
     }
-    if let Some((x0, x1, y0, y1)) = out.map_window
-        && !([x0, x1, y0, y1].iter().all(|v| v.is_finite()) && x0 < x1 && y0 < y1)
-    {
-        return Err(c.fail(
+    if let Some((x0, x1, y0, y1)) = out.map_window {
+        ensure(
+            [x0, x1, y0, y1].iter().all(|v| v.is_finite()) && x0 < x1 && y0 < y1,
             "output.map_window",
             format!("({x0}, {x1}, {y0}, {y1})"),
             "(x0, x1, y0, y1) in m, finite, with x0 < x1 and y0 < y1",
-        ));
+        )?;
     }
     Ok(())
 }
 
-fn check_material(
-    c: &Checker,
-    field: &str,
-    name: &str,
-    m: &MaterialSpec,
-) -> Result<(), SceneError> {
-    materials::validate(name, m).map_err(|e| {
-        let line = locate(c.text, field);
-        SceneError::Material {
-            file: c.file.to_string(),
-            line,
-            field: field.to_string(),
-            message: e.to_string(),
+/// Each material resolved (a library name or a custom set) and checked by
+/// [`materials::validate`].
+fn check_materials(
+    entries: &BTreeMap<String, MaterialEntry>,
+) -> Result<BTreeMap<String, MaterialSpec>, Invalid> {
+    let mut materials = BTreeMap::new();
+    for (name, entry) in entries {
+        let field = format!("materials.{name}");
+        let spec = match entry {
+            MaterialEntry::Library(lib) => {
+                let spec = materials::lookup(lib).ok_or_else(|| {
+                    Invalid::new(&field, lib, "a library material (see `ecap-ecs materials`)")
+                })?;
+                // The entry's line; the library's own values are not in the file.
+                materials::validate(&spec).map_err(|e| {
+                    Invalid::new(
+                        &field,
+                        format!("Library({lib:?})"),
+                        format!("the library entry is refused: {}", Invalid::from(e)),
+                    )
+                })?;
+                spec
+            }
+            MaterialEntry::Custom(spec) => {
+                materials::validate(spec).map_err(|e| Invalid::from(e).under(&field))?;
+                spec.clone()
+            }
+        };
+        materials.insert(name.clone(), spec);
+    }
+    Ok(materials)
+}
+
+/// Bodies: unique names, known materials, well-formed shapes, clamps and initial velocities.
+fn check_bodies(scene: &Scene, materials: &BTreeMap<String, MaterialSpec>) -> Result<(), Invalid> {
+    ensure(
+        !scene.bodies.is_empty(),
+        "bodies",
+        "[]",
+        "at least one body",
+    )?;
+    let mut names = std::collections::BTreeSet::new();
+    for (i, b) in scene.bodies.iter().enumerate() {
+        let f = format!("bodies.{i}");
+        ensure(
+            names.insert(b.name.as_str()),
+            &format!("{f}.name"),
+            &b.name,
+            "a unique body name",
+        )?;
+        let known: Vec<&String> = materials.keys().collect();
+        ensure(
+            materials.contains_key(&b.material),
+            &format!("{f}.material"),
+            &b.material,
+            format!("one of the scene's materials {known:?}"),
+        )?;
+        check_shape(&format!("{f}.shape"), &b.shape)?;
+        for (k, r) in b.fixed.iter().enumerate() {
+            check_rect(&format!("{f}.fixed.{k}"), r)?;
         }
-    })
+        if let InitialVelocity::CantileverMode1 { length, kl, .. } = &b.velocity {
+            range(&format!("{f}.velocity.length"), *length, 0.0, 1e3, false)?;
+            range(&format!("{f}.velocity.kl"), *kl, 0.0, 100.0, false)?;
+        }
+    }
+    Ok(())
+}
+
+/// A shape with finite, positive sizes.
+fn check_shape(f: &str, shape: &Shape) -> Result<(), Invalid> {
+    match shape {
+        Shape::Rectangle(r) => check_rect(f, r),
+        Shape::RectangleWithHole { outer, hole } => {
+            check_rect(&format!("{f}.outer"), outer)?;
+            check_rect(&format!("{f}.hole"), hole)?;
+            ensure(
+                outer.contains(hole.min.0, hole.min.1) && outer.contains(hole.max.0, hole.max.1),
+                &format!("{f}.hole"),
+                format!("{hole:?}"),
+                "a hole inside the outer rectangle",
+            )
+        }
+        Shape::Annulus {
+            centre,
+            inner_radius,
+            outer_radius,
+        } => {
+            ensure(
+                centre.0.is_finite() && centre.1.is_finite(),
+                &format!("{f}.centre"),
+                format!("{centre:?}"),
+                "a finite point (m)",
+            )?;
+            range(&format!("{f}.inner_radius"), *inner_radius, 0.0, 1e3, true)?;
+            ensure(
+                *outer_radius > *inner_radius && outer_radius.is_finite(),
+                &format!("{f}.outer_radius"),
+                outer_radius,
+                "a finite radius larger than inner_radius",
+            )
+        }
+    }
+}
+
+/// At most this many body particles in a scene (and as many boundary particles): a larger
+/// count is a `numerics.dx` far too fine for the shapes.
+pub const MAX_PARTICLES: f64 = 1e7;
+
+/// The layout checked before a run: no body or boundary of more than [`MAX_PARTICLES`], every
+/// body at least one particle across (also each wall of a can), no two bodies
+/// overlapping, every body inside the die's channel and clear of the plain boundaries, and a
+/// punch that starts inside the die and stops above its outer corner.
+fn check_layout(scene: &Scene, die: Option<&crate::die::DieGeometry>) -> Result<(), Invalid> {
+    let dx = scene.numerics.dx;
+    let mut xs: Vec<Vec<DVec2>> = Vec::with_capacity(scene.bodies.len());
+    let mut count = 0.0;
+    for (i, b) in scene.bodies.iter().enumerate() {
+        let f = format!("bodies.{i}.shape");
+        let (lo, hi) = b.shape.bounds();
+        count += ((hi.0 - lo.0) / dx) * ((hi.1 - lo.1) / dx);
+        ensure(
+            count <= MAX_PARTICLES,
+            &f,
+            format!("{:?}", b.shape),
+            format!(
+                "at most {MAX_PARTICLES:e} particles in all bodies at numerics.dx = {dx} (a coarser dx or smaller shapes)"
+            ),
+        )?;
+        let pts = lattice(&b.shape, dx);
+        ensure(
+            !pts.is_empty(),
+            &f,
+            format!("{:?}", b.shape),
+            format!("a shape at least numerics.dx = {dx} across (one particle)"),
+        )?;
+        check_can_walls(&f, &b.shape, &pts, dx)?;
+        xs.push(pts);
+    }
+    for (i, a) in scene.bodies.iter().enumerate() {
+        for (j, b) in scene.bodies.iter().enumerate() {
+            if i == j {
+                continue;
+            }
+            if let Some(p) = xs[i].iter().find(|p| b.shape.covers(**p)) {
+                return Err(Invalid::new(
+                    format!("bodies.{i}.shape"),
+                    format!("{:?}", a.shape),
+                    format!(
+                        "bodies that do not overlap: its particle at ({}, {}) lies inside body `{}`",
+                        p.x, p.y, b.name
+                    ),
+                ));
+            }
+        }
+    }
+    check_clear_of_boundaries(scene, &xs)?;
+    if let (Some(d), Some(g)) = (&scene.die, die) {
+        for (i, b) in scene.bodies.iter().enumerate() {
+            if let Some(p) = xs[i].iter().find(|p| g.signed_distance(**p) < 0.25 * dx) {
+                return Err(Invalid::new(
+                    format!("bodies.{i}.shape"),
+                    format!("{:?}", b.shape),
+                    format!(
+                        "a body inside the die's channel, every particle at least dx/4 from the walls: its particle at ({}, {}) is {} m from them",
+                        p.x,
+                        p.y,
+                        g.signed_distance(*p)
+                    ),
+                ));
+            }
+        }
+        if let Some(p) = &scene.punch {
+            let all: Vec<DVec2> = xs.concat();
+            let y = g.punch_start_y(&all, scene.numerics.wall_range_over_dx * dx);
+            ensure(
+                y.is_finite(),
+                "punch",
+                "(set)",
+                "a body in the die's entry channel (x in [-channel_width, 0]): the punch rests on it",
+            )?;
+            ensure(
+                y <= d.entry_length,
+                "punch",
+                format!("starting at y = {y} m"),
+                format!(
+                    "a punch inside the die: the bodies' top in the entry channel below die.entry_length = {} m",
+                    d.entry_length
+                ),
+            )?;
+            ensure(
+                y - p.stroke > g.outer_corner.y,
+                "punch.stroke",
+                p.stroke,
+                format!(
+                    "a stroke that ends above the die's outer corner: < {} m (the punch starts at y = {y} m)",
+                    y - g.outer_corner.y
+                ),
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Each wall of a can holds at least one row of particles at `dx` (a wall of thickness 0 is
+/// an open side).
+fn check_can_walls(f: &str, shape: &Shape, pts: &[DVec2], dx: f64) -> Result<(), Invalid> {
+    let Shape::RectangleWithHole { outer, hole } = shape else {
+        return Ok(());
+    };
+    let band = |min: (f64, f64), max: (f64, f64)| Rect { min, max };
+    let walls = [
+        ("left", band(outer.min, (hole.min.0, outer.max.1))),
+        ("right", band((hole.max.0, outer.min.1), outer.max)),
+        ("bottom", band(outer.min, (outer.max.0, hole.min.1))),
+        ("top", band((outer.min.0, hole.max.1), outer.max)),
+    ];
+    for (side, r) in walls {
+        let thickness = (r.max.0 - r.min.0).min(r.max.1 - r.min.1);
+        ensure(
+            thickness <= 0.0 || pts.iter().any(|p| r.contains(p.x, p.y)),
+            &format!("{f}.hole"),
+            format!("{hole:?}"),
+            format!(
+                "a can whose walls hold a particle across at numerics.dx = {dx}: the {side} wall, {thickness} m thick, holds none (a finer dx, or a thicker wall)"
+            ),
+        )?;
+    }
+    Ok(())
+}
+
+/// No body particle on a plain boundary's segment or among its layers, and no boundary of more than
+/// [`MAX_PARTICLES`].
+fn check_clear_of_boundaries(scene: &Scene, xs: &[Vec<DVec2>]) -> Result<(), Invalid> {
+    let dx = scene.numerics.dx;
+    for (i, bd) in scene.boundaries.iter().enumerate() {
+        let mut count = 0.0;
+        for (k, (a, b)) in bd.segments.iter().enumerate() {
+            let f = format!("boundaries.{i}.segments.{k}");
+            let (a, b) = (DVec2::new(a.0, a.1), DVec2::new(b.0, b.1));
+            count += (b - a).length() / dx * f64::from(bd.layers);
+            ensure(
+                count <= MAX_PARTICLES,
+                &f,
+                format!("{:?}", (a, b)),
+                format!("at most {MAX_PARTICLES:e} particles in a boundary at numerics.dx = {dx}"),
+            )?;
+            let depth = f64::from(bd.layers) * dx;
+            for (j, body) in scene.bodies.iter().enumerate() {
+                if let Some(p) = xs[j].iter().find(|p| behind_or_on(**p, a, b, depth, dx)) {
+                    return Err(Invalid::new(
+                        f,
+                        format!("{:?}", ((a.x, a.y), (b.x, b.y))),
+                        format!(
+                            "a boundary clear of the bodies (material on the left of each segment, dx/4 away): body `{}` has a particle at ({}, {}) on it or behind it",
+                            body.name, p.x, p.y
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether `p` lies on the wall a–b (closer than dx/4) or in its particle layers (up to
+/// `depth` behind it, on the right of a→b).
+fn behind_or_on(p: DVec2, a: DVec2, b: DVec2, depth: f64, dx: f64) -> bool {
+    let t = b - a;
+    let len = t.length();
+    let s = (p - a).dot(t) / (len * len);
+    let q = a + s.clamp(0.0, 1.0) * t;
+    if p.distance(q) < 0.25 * dx {
+        return true;
+    }
+    // Signed distance, positive on the material (left) side.
+    let d = t.perp_dot(p - a) / len;
+    (0.0..=1.0).contains(&s) && d < 0.25 * dx && d > -depth
+}
+
+/// Boundaries: names unique among bodies and boundaries, 1–8 layers, segments of finite,
+/// non-zero length.
+fn check_boundaries(scene: &Scene) -> Result<(), Invalid> {
+    let mut names: std::collections::BTreeSet<&str> =
+        scene.bodies.iter().map(|b| b.name.as_str()).collect();
+    for (i, bd) in scene.boundaries.iter().enumerate() {
+        let f = format!("boundaries.{i}");
+        ensure(
+            names.insert(bd.name.as_str()),
+            &format!("{f}.name"),
+            &bd.name,
+            "a name unique among bodies and boundaries",
+        )?;
+        ensure(
+            (1..=8).contains(&bd.layers),
+            &format!("{f}.layers"),
+            bd.layers,
+            "allowed 1..=8",
+        )?;
+        for (k, (a, b)) in bd.segments.iter().enumerate() {
+            let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+            ensure(
+                len.is_finite() && len >= 1e-12,
+                &format!("{f}.segments.{k}"),
+                format!("{:?}", (a, b)),
+                "a segment of finite, non-zero length",
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// The die ([`crate::die::build_die`] checks its own parameters against `numerics.dx`) and
+/// the punch, which needs a die.
+fn check_die_and_punch(scene: &Scene) -> Result<Option<crate::die::DieGeometry>, Invalid> {
+    let die = match &scene.die {
+        Some(d) => Some(crate::die::build_die(d, scene.numerics.dx)?),
+        None => None,
+    };
+    let Some(p) = &scene.punch else {
+        return Ok(die);
+    };
+    ensure(
+        scene.die.is_some(),
+        "punch",
+        "(set)",
+        "a punch needs a `die`",
+    )?;
+    range("punch.physical_speed", p.physical_speed, 0.0, 1e4, false)?;
+    range(
+        "punch.simulated_speed",
+        p.simulated_speed,
+        p.physical_speed,
+        1e3,
+        true,
+    )?;
+    range("punch.ramp_time", p.ramp_time, 0.0, 1e3, true)?;
+    range("punch.stroke", p.stroke, 0.0, 10.0, false)?;
+    ensure(
+        (1..=8).contains(&p.layers),
+        "punch.layers",
+        p.layers,
+        "allowed 1..=8",
+    )?;
+    Ok(die)
+}
+
+/// Probes sit in a die's exit channel, in a named body.
+fn check_probes(scene: &Scene) -> Result<(), Invalid> {
+    let Some(p) = &scene.probes else {
+        return Ok(());
+    };
+    ensure(
+        scene.die.is_some(),
+        "probes",
+        "(set)",
+        "probes are placed in a `die`'s exit channel",
+    )?;
+    ensure(
+        scene.bodies.iter().any(|b| b.name == p.body),
+        "probes.body",
+        &p.body,
+        "the name of a body",
+    )?;
+    ensure(
+        (1..=1000).contains(&p.count),
+        "probes.count",
+        p.count,
+        "allowed 1..=1000",
+    )?;
+    range("probes.first", p.first, 0.0, 10.0, true)?;
+    range("probes.last", p.last, p.first, 10.0, true)?;
+    range("probes.lateral", p.lateral, 0.0, 1.0, true)?;
+    range("probes.radius", p.radius, 0.0, 1.0, false)
+}
+
+/// Measurements name tracked points and axes, regions and time windows.
+fn check_measures(scene: &Scene) -> Result<(), Invalid> {
+    let tracked: std::collections::BTreeSet<&str> =
+        scene.tracked.iter().map(|t| t.name.as_str()).collect();
+    for (i, m) in scene.measure.iter().enumerate() {
+        let f = format!("measure.{i}");
+        match m {
+            Measure::Period { point, axis, .. } | Measure::Amplitude { point, axis, .. } => {
+                ensure(
+                    tracked.contains(point.as_str()),
+                    &format!("{f}.point"),
+                    point,
+                    format!("a tracked point {tracked:?}"),
+                )?;
+                ensure(
+                    matches!(axis, Quantity::X | Quantity::Y),
+                    &format!("{f}.axis"),
+                    format!("{axis:?}"),
+                    "X or Y",
+                )?;
+            }
+            Measure::RegionMean { region, window, .. } => {
+                check_rect(&format!("{f}.region"), region)?;
+                ensure(
+                    window.0 < window.1 && window.0.is_finite() && window.1.is_finite(),
+                    &format!("{f}.window"),
+                    format!("{window:?}"),
+                    "t0 < t1",
+                )?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Where shipped scenes live in the source tree.

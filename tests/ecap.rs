@@ -15,7 +15,15 @@ use ecap_ecs::scene::load_str;
 fn die_builds_for_every_crossing_angle_without_gaps() {
     let text = std::fs::read_to_string(common::scene_path("verification/segal.ron")).unwrap();
     for phi in [60.0, 75.0, 90.0, 105.0, 120.0, 135.0, 150.0] {
-        let ov = vec![("die.crossing_angle_deg".to_string(), format!("{phi}"))];
+        // The billet in the entry channel only: below y = 0 it would lie in the steel of a
+        // die with Φ ≠ 90°, which the scene check refuses.
+        let ov = vec![
+            ("die.crossing_angle_deg".to_string(), format!("{phi}")),
+            (
+                "bodies.billet.shape.Rectangle.min".to_string(),
+                "[-0.010, 0.0]".to_string(),
+            ),
+        ];
         let ls = load_str(&text, "segal.ron", &ov).unwrap();
         let d =
             ecap_ecs::die::build_die(ls.scene.die.as_ref().unwrap(), ls.scene.numerics.dx).unwrap();
@@ -153,7 +161,9 @@ fn wall_contact_reason_names_the_friction() {
 #[test]
 fn profile_marks_run_in_plan_order() {
     for (f, _) in ecap_ecs::shipped::SCENES {
-        let ls = common::load(f, &[("numerics.dx", "0.002")]);
+        // 1 mm: a particle across the cans' 0.5 mm bottom walls (the scene check refuses
+        // coarser).
+        let ls = common::load(f, &[("numerics.dx", "0.001")]);
         let mut sim = Simulation::builder(ls).profile(true).build();
         sim.step().unwrap();
         let t = sim.world.resource::<ecap_ecs::schedule::SystemTimes>();

@@ -79,7 +79,7 @@ mod tests;
 use chain::Chain;
 use geometry::*;
 use spec::validate;
-pub use spec::{DieError, DieSpec, OuterCorner};
+pub use spec::{DieSpec, OuterCorner};
 
 /// Index of the inner wall in [`DieGeometry::walls`] and [`ParticleRun::wall`].
 pub const INNER_WALL: usize = 0;
@@ -222,6 +222,19 @@ impl DieGeometry {
         )
     }
 
+    /// Height of a punch's first row: `gap` above the highest of the body particles `xs`
+    /// that lie in the entry channel's width (−∞ when none does; the scene check refuses
+    /// that).
+    pub fn punch_start_y(&self, xs: &[DVec2], gap: f64) -> f64 {
+        let (lo, hi) = self.entry_rect();
+        let top = xs
+            .iter()
+            .filter(|x| x.x >= lo.x && x.x <= hi.x)
+            .map(|x| x.y)
+            .fold(f64::NEG_INFINITY, f64::max);
+        top + gap
+    }
+
     /// Distance from `p` to the inner corner point [`DieGeometry::inner_corner`] (the sharp
     /// intersection of the inner walls, also when the corner is rounded).
     pub fn distance_to_inner_corner(&self, p: DVec2) -> f64 {
@@ -236,7 +249,7 @@ impl DieGeometry {
 }
 
 /// Builds the die from its specification with wall particles spaced `dx` (m).
-pub fn build_die(spec: &DieSpec, dx: f64) -> Result<DieGeometry, DieError> {
+pub fn build_die(spec: &DieSpec, dx: f64) -> Result<DieGeometry, crate::error::Invalid> {
     validate(spec, dx)?;
     let w = spec.channel_width;
     let theta = (180.0 - spec.crossing_angle_deg).to_radians();

@@ -1,8 +1,9 @@
 //! The die's specification ([`DieSpec`], read from a scene's `die`) and its validation:
 //! every parameter is checked against its range, and the corner radii and angles against
-//! the channel, before any geometry is built.
+//! the channel, before any geometry is built (the idiom of [`crate::error`]).
 
 use super::{MAX_WALL_LAYERS, MAX_WALL_PARTICLES};
+use crate::error::{Invalid, ensure, non_negative, positive};
 use serde::{Deserialize, Serialize};
 
 /// Smallest crossing angle Φ accepted, degrees.
@@ -78,180 +79,129 @@ impl DieSpec {
     }
 }
 
-/// An invalid die specification or particle spacing.
-#[derive(thiserror::Error, Debug, Clone, PartialEq)]
-pub enum DieError {
-    /// A parameter outside its allowed range.
-    #[error("die.{field} = {value}: allowed {allowed}")]
-    OutOfRange {
-        /// Field name (dotted inside `die`).
-        field: &'static str,
-        /// Value given.
-        value: f64,
-        /// What is allowed.
-        allowed: String,
-    },
-    /// `wall_layers` outside 1..=[`MAX_WALL_LAYERS`].
-    #[error("die.wall_layers = {value}: allowed 1..={max}")]
-    WallLayers {
-        /// Value given.
-        value: u32,
-        /// Largest allowed value.
-        max: u32,
-    },
-    /// Particle spacing outside 0 < dx ≤ W/4.
-    #[error("dx = {value}: allowed 0 < dx <= channel_width/4 = {max}")]
-    Spacing {
-        /// Value given.
-        value: f64,
-        /// Largest allowed value (W/4).
-        max: f64,
-    },
-    /// Particle spacing so fine that the die would exceed [`MAX_WALL_PARTICLES`].
-    #[error("dx = {value}: allowed >= {min} (at most {MAX_WALL_PARTICLES} wall particles)")]
-    SpacingTooFine {
-        /// Value given.
-        value: f64,
-        /// Smallest allowed value for this die.
-        min: f64,
-    },
-    /// A corner radius or angle too large for the channel.
-    #[error("die.{field} = {value}: allowed {allowed} ({reason})")]
-    TooLarge {
-        /// Field name (dotted inside `die`).
-        field: &'static str,
-        /// Value given.
-        value: f64,
-        /// What is allowed.
-        allowed: String,
-        /// Why.
-        reason: &'static str,
-    },
-}
-
-pub(super) fn out_of_range(field: &'static str, value: f64, allowed: String) -> DieError {
-    DieError::OutOfRange {
-        field,
-        value,
-        allowed,
-    }
-}
-
 /// Rounds a length to the nanometre for messages.
 pub(super) fn round_m(x: f64) -> f64 {
     (x * 1e9).round() / 1e9
 }
 
-/// Checks every parameter; NaN and infinities are rejected by the range checks.
-pub(super) fn validate(spec: &DieSpec, dx: f64) -> Result<(), DieError> {
+/// Checks every parameter; NaN and infinities are rejected by the range checks. The fields
+/// are named as in a scene (`die.channel_width`, `numerics.dx`).
+pub(super) fn validate(spec: &DieSpec, dx: f64) -> Result<(), Invalid> {
     let w = spec.channel_width;
-    if !(w.is_finite() && w > 0.0) {
-        return Err(out_of_range("channel_width", w, "> 0 (m, finite)".into()));
-    }
+    positive("die.channel_width", w, "m")?;
     let phi = spec.crossing_angle_deg;
-    if !((PHI_MIN_DEG..=PHI_MAX_DEG).contains(&phi)) {
-        return Err(out_of_range(
-            "crossing_angle_deg",
-            phi,
-            format!("{PHI_MIN_DEG}..={PHI_MAX_DEG}"),
-        ));
-    }
+    ensure(
+        (PHI_MIN_DEG..=PHI_MAX_DEG).contains(&phi),
+        "die.crossing_angle_deg",
+        phi,
+        format!("allowed {PHI_MIN_DEG}..={PHI_MAX_DEG}"),
+    )?;
     for (field, v) in [
-        ("entry_length", spec.entry_length),
-        ("exit_length", spec.exit_length),
+        ("die.entry_length", spec.entry_length),
+        ("die.exit_length", spec.exit_length),
     ] {
-        if !(v.is_finite() && v >= w) {
-            return Err(out_of_range(
-                field,
-                v,
-                format!(">= channel_width = {w} (m, finite)"),
-            ));
-        }
+        ensure(
+            v.is_finite() && v >= w,
+            field,
+            v,
+            format!("allowed >= channel_width = {w} (m, finite)"),
+        )?;
     }
     let relief = spec.exit_relief_deg;
-    if !((0.0..=RELIEF_MAX_DEG).contains(&relief)) {
-        return Err(out_of_range(
-            "exit_relief_deg",
-            relief,
-            format!("0..={RELIEF_MAX_DEG}"),
-        ));
-    }
+    ensure(
+        (0.0..=RELIEF_MAX_DEG).contains(&relief),
+        "die.exit_relief_deg",
+        relief,
+        format!("allowed 0..={RELIEF_MAX_DEG}"),
+    )?;
     let rs = spec.exit_relief_start;
-    if !(rs >= 0.0 && rs < spec.exit_length) {
-        return Err(out_of_range(
-            "exit_relief_start",
-            rs,
-            format!("0 <= value < exit_length = {}", spec.exit_length),
-        ));
-    }
-    if spec.wall_layers == 0 || spec.wall_layers > MAX_WALL_LAYERS {
-        return Err(DieError::WallLayers {
-            value: spec.wall_layers,
-            max: MAX_WALL_LAYERS,
-        });
-    }
+    ensure(
+        rs >= 0.0 && rs < spec.exit_length,
+        "die.exit_relief_start",
+        rs,
+        format!("allowed 0 <= value < exit_length = {}", spec.exit_length),
+    )?;
+    ensure(
+        (1..=MAX_WALL_LAYERS).contains(&spec.wall_layers),
+        "die.wall_layers",
+        spec.wall_layers,
+        format!("allowed 1..={MAX_WALL_LAYERS}"),
+    )?;
+    check_spacing(spec, dx)?;
+    check_outer_corner(spec)?;
+    check_inner_corner(spec)
+}
+
+/// 0 < dx ≤ W/4 (at least four particles across the channel), and not so fine that the walls
+/// would exceed [`MAX_WALL_PARTICLES`].
+fn check_spacing(spec: &DieSpec, dx: f64) -> Result<(), Invalid> {
+    let w = spec.channel_width;
     let dx_max = w / 4.0;
-    if !(dx > 0.0 && dx <= dx_max * (1.0 + 1e-12)) {
-        return Err(DieError::Spacing {
-            value: dx,
-            max: dx_max,
-        });
-    }
+    ensure(
+        dx > 0.0 && dx <= dx_max * (1.0 + 1e-12),
+        "numerics.dx",
+        dx,
+        format!(
+            "allowed 0 < dx <= die.channel_width/4 = {dx_max} (at least four particles across the channel)"
+        ),
+    )?;
     // Upper bound of the total wall length (outer walls reach at most ~1.8 W below y = 0).
     let layer_len = 2.0 * (spec.entry_length + spec.exit_length) + 4.0 * w;
     let min_dx = f64::from(spec.wall_layers) * layer_len / MAX_WALL_PARTICLES;
-    if dx < min_dx {
-        return Err(DieError::SpacingTooFine {
-            value: dx,
-            min: min_dx,
-        });
-    }
+    ensure(
+        dx >= min_dx,
+        "numerics.dx",
+        dx,
+        format!("allowed >= {min_dx} (at most {MAX_WALL_PARTICLES} wall particles)"),
+    )
+}
+
+/// Ψ within 0..=(180° − Φ), or the outer radius within 0..=W.
+fn check_outer_corner(spec: &DieSpec) -> Result<(), Invalid> {
+    let w = spec.channel_width;
     match spec.outer_corner {
-        OuterCorner::Sharp => {}
+        OuterCorner::Sharp => Ok(()),
         OuterCorner::Arc { psi_deg } => {
-            let max = 180.0 - phi;
-            if !(psi_deg >= 0.0 && psi_deg.is_finite()) {
-                return Err(out_of_range(
-                    "outer_corner.psi_deg",
-                    psi_deg,
-                    format!("0..=(180 - crossing_angle_deg) = {max}"),
-                ));
-            }
-            if psi_deg > max * (1.0 + 1e-12) {
-                return Err(DieError::TooLarge {
-                    field: "outer_corner.psi_deg",
-                    value: psi_deg,
-                    allowed: format!("0..=(180 - crossing_angle_deg) = {max}"),
-                    reason: "an outer arc cannot turn by more than the channels do",
-                });
-            }
+            let max = 180.0 - spec.crossing_angle_deg;
+            let allowed = format!("allowed 0..=(180 - crossing_angle_deg) = {max}");
+            let field = "die.outer_corner.psi_deg";
+            ensure(
+                psi_deg >= 0.0 && psi_deg.is_finite(),
+                field,
+                psi_deg,
+                &allowed,
+            )?;
+            ensure(
+                psi_deg <= max * (1.0 + 1e-12),
+                field,
+                psi_deg,
+                format!("{allowed} (an outer arc cannot turn by more than the channels do)"),
+            )
         }
         OuterCorner::Radius { radius } => {
-            if !(radius >= 0.0 && radius.is_finite()) {
-                return Err(out_of_range(
-                    "outer_corner.radius",
-                    radius,
-                    format!("0..=channel_width = {w} (m)"),
-                ));
-            }
-            if radius > w * (1.0 + 1e-12) {
-                return Err(DieError::TooLarge {
-                    field: "outer_corner.radius",
-                    value: radius,
-                    allowed: format!("0..=channel_width = {w} (m)"),
-                    reason: "a larger outer radius would make the channel narrower than W",
-                });
-            }
+            let allowed = format!("allowed 0..=channel_width = {w} (m)");
+            let field = "die.outer_corner.radius";
+            ensure(radius >= 0.0 && radius.is_finite(), field, radius, &allowed)?;
+            ensure(
+                radius <= w * (1.0 + 1e-12),
+                field,
+                radius,
+                format!("{allowed} (a larger outer radius would make the channel narrower than W)"),
+            )
         }
     }
+}
+
+/// The inner arc's tangent points lie on the straight inner walls.
+fn check_inner_corner(spec: &DieSpec) -> Result<(), Invalid> {
     let ri = spec.inner_corner_radius;
-    if !(ri >= 0.0 && ri.is_finite()) {
-        return Err(out_of_range(
-            "inner_corner_radius",
-            ri,
-            ">= 0 (m, finite)".into(),
-        ));
-    }
+    let field = "die.inner_corner_radius";
+    non_negative(field, ri, "m")?;
+    let (phi, relief, rs) = (
+        spec.crossing_angle_deg,
+        spec.exit_relief_deg,
+        spec.exit_relief_start,
+    );
     let kinked = relief > 0.0 && rs > 0.0;
     // Steel angle at the inner corner and the room for the arc's tangent points.
     let steel_angle = if relief > 0.0 && !kinked {
@@ -264,14 +214,14 @@ pub(super) fn validate(spec: &DieSpec, dx: f64) -> Result<(), DieError> {
         .entry_length
         .min(if kinked { rs } else { spec.exit_length });
     let ri_max = room * (steel_angle / 2.0).tan();
-    if ri > ri_max * (1.0 + 1e-12) {
-        return Err(DieError::TooLarge {
-            field: "inner_corner_radius",
-            value: ri,
-            allowed: format!("0..={} (m)", round_m(ri_max)),
-            reason: "the arc's tangent points must lie on the straight inner walls, \
-                     within entry_length and before exit_relief_start / exit_length",
-        });
-    }
-    Ok(())
+    ensure(
+        ri <= ri_max * (1.0 + 1e-12),
+        field,
+        ri,
+        format!(
+            "allowed 0..={} (m) (the arc's tangent points must lie on the straight inner walls, \
+             within entry_length and before exit_relief_start / exit_length)",
+            round_m(ri_max)
+        ),
+    )
 }

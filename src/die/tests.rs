@@ -301,7 +301,7 @@ fn bad_input_is_reported() {
             },
             dx,
             "die.channel_width = 0",
-            "allowed > 0",
+            "allowed finite and > 0",
         ),
         (
             DieSpec {
@@ -310,7 +310,7 @@ fn bad_input_is_reported() {
             },
             dx,
             "die.channel_width = -0.01",
-            "allowed > 0",
+            "allowed finite and > 0",
         ),
         (
             DieSpec {
@@ -324,20 +324,20 @@ fn bad_input_is_reported() {
         (
             spec(90.0, OuterCorner::Sharp),
             0.0,
-            "dx = 0",
-            "allowed 0 < dx <= channel_width/4 = 0.0025",
+            "numerics.dx = 0",
+            "allowed 0 < dx <= die.channel_width/4 = 0.0025",
         ),
         (
             spec(90.0, OuterCorner::Sharp),
             -1e-3,
-            "dx = -0.001",
+            "numerics.dx = -0.001",
             "allowed 0 < dx",
         ),
         (
             spec(90.0, OuterCorner::Sharp),
             0.003,
-            "dx = 0.003",
-            "allowed 0 < dx <= channel_width/4 = 0.0025",
+            "numerics.dx = 0.003",
+            "allowed 0 < dx <= die.channel_width/4 = 0.0025",
         ),
         (
             spec(90.0, OuterCorner::Radius { radius: 0.015 }),
@@ -418,13 +418,13 @@ fn bad_input_is_reported() {
         (
             spec(90.0, OuterCorner::Sharp),
             f64::NAN,
-            "dx = NaN",
+            "numerics.dx = NaN",
             "allowed",
         ),
         (
             spec(90.0, OuterCorner::Sharp),
             1e-9,
-            "dx = 0.000000001",
+            "numerics.dx = 0.000000001",
             "allowed >= ",
         ),
     ];
