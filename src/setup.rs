@@ -3,51 +3,11 @@
 use crate::components::*;
 use crate::kernel::CubicSpline;
 use crate::resources::*;
-use crate::scene::{InitialVelocity, LoadedScene, Shape};
+use crate::scene::{InitialVelocity, LoadedScene};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
-/// Lattice points (square, spacing dx, centres offset by dx/2) filling a shape.
-pub fn lattice(shape: &Shape, dx: f64) -> Vec<DVec2> {
-    let fill = |min: (f64, f64), max: (f64, f64), keep: &dyn Fn(DVec2) -> bool| {
-        let nx = ((max.0 - min.0) / dx + 1e-6).floor() as usize;
-        let ny = ((max.1 - min.1) / dx + 1e-6).floor() as usize;
-        // Centre the lattice when the size is not a whole number of spacings.
-        let ox = min.0 + 0.5 * ((max.0 - min.0) - nx as f64 * dx);
-        let oy = min.1 + 0.5 * ((max.1 - min.1) - ny as f64 * dx);
-        let mut pts = Vec::with_capacity(nx * ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                let p = DVec2::new(ox + (i as f64 + 0.5) * dx, oy + (j as f64 + 0.5) * dx);
-                if keep(p) {
-                    pts.push(p);
-                }
-            }
-        }
-        pts
-    };
-    match shape {
-        Shape::Rectangle(r) => fill(r.min, r.max, &|_| true),
-        Shape::RectangleWithHole { outer, hole } => fill(outer.min, outer.max, &|p| {
-            !(p.x > hole.min.0 && p.x < hole.max.0 && p.y > hole.min.1 && p.y < hole.max.1)
-        }),
-        Shape::Annulus {
-            centre,
-            inner_radius,
-            outer_radius,
-        } => {
-            let c = DVec2::new(centre.0, centre.1);
-            fill(
-                (centre.0 - outer_radius, centre.1 - outer_radius),
-                (centre.0 + outer_radius, centre.1 + outer_radius),
-                &|p| {
-                    let r = (p - c).length();
-                    r >= *inner_radius && r <= *outer_radius
-                },
-            )
-        }
-    }
-}
+pub use crate::scene::lattice;
 
 /// Boundary particles along a segment a→b at spacing ≤ dx (material on the left), with
 /// `layers` layers going right. Returns (position, normal).
@@ -100,28 +60,64 @@ pub struct Tracked(pub Vec<(String, usize)>);
 #[derive(Resource, Clone, Debug)]
 pub struct Die(pub crate::die::DieGeometry);
 
-/// Builds the world for a validated scene.
+/// Builds the world for a validated scene: the bodies' particles, the boundary particles
+/// (plain boundaries, the die, the punch), then the resources.
 pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
-    let sc = &ls.scene;
-    let nm = &sc.numerics;
-    let dx = nm.dx;
-    let h = nm.h_over_dx * dx;
-    let kernel = CubicSpline::new(h);
+    let dx = ls.scene.numerics.dx;
     let mut world = World::new();
+    let table = material_table(ls);
+    let (bodies, body_x) = spawn_bodies(&mut world, ls, &table);
+    let mut walls = Walls::default();
+    walls.add_boundaries(ls, dx);
+    let die = walls.add_die(ls, dx);
+    if let (Some(p), Some(g)) = (&ls.scene.punch, &die) {
+        walls.add_punch(p, g, &body_x, ls.scene.numerics.wall_range_over_dx, dx);
+    }
+    mark_corners(&mut walls.particles, dx);
+    let wall_x: Vec<DVec2> = walls.particles.iter().map(|p| p.x).collect();
+    world.spawn_batch(walls.particles);
+    insert_resources(
+        &mut world,
+        ls,
+        time_scale,
+        Layout {
+            table,
+            bodies,
+            boundaries: walls.info,
+            body_x,
+            wall_x,
+            die,
+        },
+    );
+    world
+}
 
+/// The scene's materials in a table, in name order (a body's `Material::id` is its index).
+fn material_table(ls: &LoadedScene) -> MaterialTable {
     let mut table = MaterialTable::default();
-    let mut mat_index = std::collections::BTreeMap::new();
     for (name, spec) in &ls.materials {
-        mat_index.insert(name.clone(), table.entries.len() as u16);
         table.entries.push((name.clone(), spec.clone()));
     }
+    table
+}
 
+/// Spawns every body's particles on its lattice, in body order (a particle's id is its spawn
+/// index); returns the bodies and the particles' positions in id order.
+fn spawn_bodies(
+    world: &mut World,
+    ls: &LoadedScene,
+    table: &MaterialTable,
+) -> (Bodies, Vec<DVec2>) {
+    let dx = ls.scene.numerics.dx;
     let mut bodies = Bodies::default();
-    let mut all_x = Vec::new();
-    let mut id = 0u32;
+    let mut xs = Vec::new();
     let mut batch = Vec::new();
-    for (bi, b) in sc.bodies.iter().enumerate() {
-        let mid = mat_index[&b.material];
+    for (bi, b) in ls.scene.bodies.iter().enumerate() {
+        let mid = table
+            .entries
+            .iter()
+            .position(|(name, _)| *name == b.material)
+            .expect("material validated when the scene was loaded") as u16;
         let spec = &table.entries[mid as usize].1;
         let pts = lattice(&b.shape, dx);
         let material = Material::from_spec(mid, spec);
@@ -137,11 +133,10 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
                 body: bi as u16,
                 mass,
                 fixed,
-                id,
+                id: xs.len() as u32,
             };
             batch.push(ParticleBundle::new(particle, material, *p, v));
-            id += 1;
-            all_x.push(*p);
+            xs.push(*p);
         }
         bodies.0.push(BodyInfo {
             name: b.name.clone(),
@@ -150,123 +145,162 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         });
     }
     world.spawn_batch(batch);
+    (bodies, xs)
+}
 
-    let mut boundaries = Boundaries::default();
-    let mut bparts = Vec::new();
-    for (k, bd) in sc.boundaries.iter().enumerate() {
-        boundaries.0.push(BoundaryInfo {
-            name: bd.name.clone(),
+/// The boundaries (plain, die, punch) and their particles, in boundary order.
+#[derive(Default)]
+struct Walls {
+    info: Boundaries,
+    particles: Vec<BoundaryParticle>,
+}
+
+impl Walls {
+    /// A new boundary; returns its index.
+    fn open(&mut self, name: &str, motion: Option<Motion>) -> u16 {
+        let k = self.info.0.len() as u16;
+        self.info.0.push(BoundaryInfo {
+            name: name.into(),
             velocity: DVec2::ZERO,
             displacement: DVec2::ZERO,
             force: DVec2::ZERO,
-            motion: None,
+            motion,
         });
-        for (a, b) in &bd.segments {
-            for (p, n) in
-                segment_particles(DVec2::new(a.0, a.1), DVec2::new(b.0, b.1), dx, bd.layers)
-            {
-                bparts.push(BoundaryParticle {
-                    x: p,
-                    x0: p,
-                    v: DVec2::ZERO,
-                    normal: n,
-                    boundary: k as u16,
-                    corner: false,
-                });
-                all_x.push(p);
+        k
+    }
+
+    /// A particle of boundary `k`, at rest.
+    fn push(&mut self, k: u16, x: DVec2, normal: DVec2) {
+        self.particles.push(BoundaryParticle {
+            x,
+            x0: x,
+            v: DVec2::ZERO,
+            normal,
+            boundary: k,
+            corner: false,
+        });
+    }
+
+    /// The scene's plain boundaries: particles along their segments.
+    fn add_boundaries(&mut self, ls: &LoadedScene, dx: f64) {
+        for bd in &ls.scene.boundaries {
+            let k = self.open(&bd.name, None);
+            for (a, b) in &bd.segments {
+                for (p, n) in
+                    segment_particles(DVec2::new(a.0, a.1), DVec2::new(b.0, b.1), dx, bd.layers)
+                {
+                    self.push(k, p, n);
+                }
             }
         }
     }
-    // The die: fixed wall particles from its parameters.
-    let die = sc
-        .die
-        .as_ref()
-        .map(|d| crate::die::build_die(d, dx).expect("die validated when the scene was loaded"));
-    if let Some(g) = &die {
-        let k = boundaries.0.len() as u16;
-        boundaries.0.push(BoundaryInfo {
-            name: "die".into(),
-            velocity: DVec2::ZERO,
-            displacement: DVec2::ZERO,
-            force: DVec2::ZERO,
-            motion: None,
-        });
+
+    /// The die: fixed wall particles from its parameters.
+    fn add_die(&mut self, ls: &LoadedScene, dx: f64) -> Option<crate::die::DieGeometry> {
+        let g = crate::die::build_die(ls.scene.die.as_ref()?, dx)
+            .expect("die validated when the scene was loaded");
+        let k = self.open("die", None);
         for w in &g.particles {
-            bparts.push(BoundaryParticle {
-                x: w.position,
-                x0: w.position,
-                v: DVec2::ZERO,
-                normal: w.normal,
-                boundary: k,
-                corner: false,
-            });
-            all_x.push(w.position);
+            self.push(k, w.position, w.normal);
         }
+        Some(g)
     }
-    // The punch: a row across the entry channel at the penalty range above the highest body
-    // particle in it (touching, no force).
-    if let (Some(p), Some(g)) = (&sc.punch, &die) {
-        let (lo, hi) = g.entry_rect();
-        let top = all_x[..id as usize]
-            .iter()
-            .filter(|x| x.x >= lo.x && x.x <= hi.x)
-            .map(|x| x.y)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let y = top + nm.wall_range_over_dx * dx;
-        let k = boundaries.0.len() as u16;
-        boundaries.0.push(BoundaryInfo {
-            name: "punch".into(),
-            velocity: DVec2::ZERO,
-            displacement: DVec2::ZERO,
-            force: DVec2::ZERO,
-            motion: Some(Motion {
+
+    /// The punch: a row across the entry channel at the penalty range above the highest body
+    /// particle in it (touching, no force).
+    fn add_punch(
+        &mut self,
+        p: &crate::scene::PunchSpec,
+        g: &crate::die::DieGeometry,
+        body_x: &[DVec2],
+        wall_range_over_dx: f64,
+        dx: f64,
+    ) {
+        let y = g.punch_start_y(body_x, wall_range_over_dx * dx);
+        let k = self.open(
+            "punch",
+            Some(Motion {
                 dir: g.entry_dir,
                 program: p.clone(),
             }),
-        });
+        );
         // Material below: walk from the inner wall (x = 0) to the outer wall (x = −W), a
         // quarter spacing clear of each wall.
+        let (lo, hi) = g.entry_rect();
         let a = DVec2::new(hi.x - 0.25 * dx, y);
         let b = DVec2::new(lo.x + 0.25 * dx, y);
         for (pos, n) in segment_particles(a, b, dx, p.layers) {
-            bparts.push(BoundaryParticle {
-                x: pos,
-                x0: pos,
-                v: DVec2::ZERO,
-                normal: n,
-                boundary: k,
-                corner: false,
-            });
-            all_x.push(pos);
+            self.push(k, pos, n);
         }
     }
-    mark_corners(&mut bparts, dx);
-    world.spawn_batch(bparts);
+}
 
+/// What the particles of a scene leave for its resources.
+struct Layout {
+    table: MaterialTable,
+    bodies: Bodies,
+    boundaries: Boundaries,
+    body_x: Vec<DVec2>,
+    wall_x: Vec<DVec2>,
+    die: Option<crate::die::DieGeometry>,
+}
+
+/// The domain, the tracked points, the configuration and every resource the systems read.
+fn insert_resources(world: &mut World, ls: &LoadedScene, time_scale: f64, l: Layout) {
+    let nm = &ls.scene.numerics;
+    let dx = nm.dx;
+    let kernel = CubicSpline::new(nm.h_over_dx * dx);
     // Domain: the initial layout's bounding box grown by half its size on each side.
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-    for p in &all_x {
+    for p in l.body_x.iter().chain(&l.wall_x) {
         lo = lo.min(*p);
         hi = hi.max(*p);
     }
-    let margin = (hi - lo).max_element() * 0.5 + 4.0 * h;
+    let margin = (hi - lo).max_element() * 0.5 + 4.0 * kernel.h;
     world.insert_resource(Domain {
         min: lo - DVec2::splat(margin),
         max: hi + DVec2::splat(margin),
     });
+    world.insert_resource(tracked(ls, &l.body_x));
+    world.insert_resource(sim_config(ls, kernel, time_scale));
+    let columns = crate::systems::reorder::ParticleColumns::core(world);
+    world.insert_resource(columns);
+    world.insert_resource(SimClock::default());
+    world.insert_resource(l.table);
+    world.insert_resource(l.bodies);
+    world.insert_resource(l.boundaries);
+    world.insert_resource(NeighborList::default());
+    world.insert_resource(BoundarySnapshot::default());
+    world.insert_resource(SimError::default());
+    world.init_resource::<crate::systems::momentum::MomentumRecords>();
+    world.init_resource::<crate::systems::damage::DamageLog>();
+    world.init_resource::<crate::systems::damage_state::DamageState>();
+    if let Some(g) = l.die {
+        world.insert_resource(Die(g));
+        world.insert_resource(crate::systems::wall_guard::WallGuard::default());
+    }
+}
 
+/// The body particle nearest each tracked point.
+fn tracked(ls: &LoadedScene, body_x: &[DVec2]) -> Tracked {
     let mut tracked = Tracked::default();
-    for t in &sc.tracked {
+    for t in &ls.scene.tracked {
         let at = DVec2::new(t.at.0, t.at.1);
-        let (row, _) = all_x[..id as usize]
+        let (row, _) = body_x
             .iter()
             .enumerate()
             .map(|(i, p)| (i, (*p - at).length_squared()))
             .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
         tracked.0.push((t.name.clone(), row));
     }
+    tracked
+}
 
-    world.insert_resource(SimConfig {
+/// The numerics as the systems read them.
+fn sim_config(ls: &LoadedScene, kernel: CubicSpline, time_scale: f64) -> SimConfig {
+    let nm = &ls.scene.numerics;
+    let dx = nm.dx;
+    SimConfig {
         dx,
         kernel,
         cfl: nm.cfl,
@@ -292,25 +326,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
         simd: nm.simd && cfg!(target_arch = "x86_64"),
         avx2: nm.simd && nm.avx2 && has_avx2(),
         avx512: nm.simd && nm.avx2 && nm.avx512 && has_avx2() && has_avx512(),
-    });
-    let columns = crate::systems::reorder::ParticleColumns::core(&mut world);
-    world.insert_resource(columns);
-    world.insert_resource(SimClock::default());
-    world.insert_resource(table);
-    world.insert_resource(bodies);
-    world.insert_resource(boundaries);
-    world.insert_resource(NeighborList::default());
-    world.insert_resource(BoundarySnapshot::default());
-    world.insert_resource(SimError::default());
-    world.init_resource::<crate::systems::momentum::MomentumRecords>();
-    world.init_resource::<crate::systems::damage::DamageLog>();
-    world.init_resource::<crate::systems::damage_state::DamageState>();
-    world.insert_resource(tracked);
-    if let Some(g) = die {
-        world.insert_resource(Die(g));
-        world.insert_resource(crate::systems::wall_guard::WallGuard::default());
     }
-    world
 }
 
 /// Initial velocity of a particle at `p`.
@@ -369,7 +385,7 @@ fn has_avx2() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::Rect;
+    use crate::scene::{Rect, Shape};
 
     #[test]
     fn paper_can_layout_counts() {
