@@ -619,8 +619,8 @@ impl SeriesWriter {
     }
 
     /// As [`create`](SeriesWriter::create), with `rows` already in the series (a run
-    /// continued from a checkpoint): the first write holds them, so the file never goes
-    /// back to fewer rows than it had.
+    /// continued from a checkpoint): the first write holds them, so the file is never
+    /// without them.
     pub fn create_with_rows(
         path: &Path,
         columns: &[(&str, &str)],
