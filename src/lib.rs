@@ -17,6 +17,7 @@ pub mod scene;
 pub mod schedule;
 pub mod setup;
 pub mod shipped;
+pub mod study;
 mod table;
 pub mod vtk;
 

@@ -111,6 +111,10 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run a study: variants of a scene, their errors against a reference and wall times.
+    Study(ecap_ecs::study::cli::StudyArgs),
+    /// Run the verification cases and the paper's scenes; write docs/verification.md.
+    Validate(ecap_ecs::study::validate::ValidateArgs),
     /// List the shipped material library.
     Materials,
     /// List the scenes shipped inside the binary.
@@ -369,6 +373,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Cmd::Study(a) => ecap_ecs::study::cli::study(a),
+        Cmd::Validate(a) => ecap_ecs::study::validate::validate(a),
         Cmd::Materials => {
             for (name, spec) in ecap_ecs::materials::library() {
                 println!("{name}\n    {}", spec.source);

@@ -1,0 +1,577 @@
+//! `ecap-ecs validate`: runs the verification cases and the paper's scenes and writes
+//! `docs/verification.md` from their summaries, each result beside its reference with the bar
+//! and pass or miss, with the final frames' maps. The text between the tables is
+//! `src/study/verification.md.in`; `{{name}}` marks where a generated part goes.
+//! `--quick` runs coarse (die scenes at dx = 1 mm, the plate at H/dx = 10 to t = 0.3 s) and
+//! writes elsewhere by default, so the shipped report stays the full one.
+
+use crate::render::{RunDir, maps};
+use crate::run::{RunOptions, Simulation, run};
+use crate::scene;
+use anyhow::Context;
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+const TEMPLATE: &str = include_str!("verification.md.in");
+
+/// `ecap-ecs validate ...`.
+#[derive(clap::Args, Debug)]
+pub struct ValidateArgs {
+    /// Coarse runs (die scenes at dx = 1 mm, the plate at H/dx = 10 to t = 0.3 s): minutes,
+    /// not hours; written to OUT/verification.md unless --doc is given.
+    #[arg(long)]
+    pub quick: bool,
+    /// Directory of the runs (default: out/validate or out/validate-quick).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The report (default: docs/verification.md; with --quick OUT/verification.md). Its
+    /// figures go to a directory beside it, named after it.
+    #[arg(long)]
+    pub doc: Option<PathBuf>,
+    /// README whose table between `<!-- validate -->` and `<!-- /validate -->` becomes the
+    /// summary (default: README.md when it has the markers, not with --quick).
+    #[arg(long)]
+    pub readme: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Only these cases (flyer, plate, segal, fe_can, al_can, mg_bare; repeatable).
+    #[arg(long)]
+    pub only: Vec<String>,
+    /// No progress.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+struct Case {
+    id: &'static str,
+    scene: &'static str,
+    quick: &'static [(&'static str, &'static str)],
+    /// Map fields of the last frame for the report.
+    maps: &'static [&'static str],
+}
+
+const CASES: &[Case] = &[
+    Case {
+        id: "flyer",
+        scene: "verification/flyer.ron",
+        quick: &[],
+        maps: &[],
+    },
+    Case {
+        id: "plate",
+        scene: "verification/oscillating_plate.ron",
+        quick: &[("numerics.dx", "0.002"), ("run.end_time", "0.3")],
+        maps: &["syy"],
+    },
+    Case {
+        id: "segal",
+        scene: "verification/segal.ron",
+        quick: &[("numerics.dx", "0.001")],
+        maps: &["eq_strain"],
+    },
+    Case {
+        id: "fe_can",
+        scene: "fe_can.ron",
+        quick: &[("numerics.dx", "0.001")],
+        maps: &["eq_strain", "damage"],
+    },
+    Case {
+        id: "al_can",
+        scene: "al_can.ron",
+        quick: &[("numerics.dx", "0.001")],
+        maps: &["eq_strain", "damage"],
+    },
+    Case {
+        id: "mg_bare",
+        scene: "mg_bare.ron",
+        quick: &[("numerics.dx", "0.001")],
+        maps: &["eq_strain", "damage"],
+    },
+];
+
+/// One line of the report: a result beside its reference.
+struct Check {
+    case: &'static str,
+    what: String,
+    command: String,
+    result: String,
+    reference: String,
+    bar: String,
+    pass: Option<bool>,
+}
+
+struct Done {
+    case: &'static Case,
+    ls: scene::LoadedScene,
+    summary: Value,
+    dir: PathBuf,
+    command: String,
+}
+
+fn f(s: &Value, path: &str) -> Option<f64> {
+    super::lookup(s, path).ok().flatten()
+}
+
+fn rel(v: f64, r: f64) -> f64 {
+    (v - r) / r
+}
+
+fn pct(e: f64) -> String {
+    format!("{:+.1} %", 100.0 * e)
+}
+
+fn mark(p: Option<bool>) -> &'static str {
+    match p {
+        Some(true) => "pass",
+        Some(false) => "**miss**",
+        None => "–",
+    }
+}
+
+fn grouped(n: u64) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+fn checks(d: &Done) -> Vec<Check> {
+    let s = &d.summary;
+    let num = super::report::num;
+    let mut out = Vec::new();
+    let mut push =
+        |what: &str, result: String, reference: String, bar: &str, pass: Option<bool>| {
+            out.push(Check {
+                case: d.case.id,
+                what: what.to_string(),
+                command: d.command.clone(),
+                result,
+                reference,
+                bar: bar.to_string(),
+                pass,
+            })
+        };
+    match d.case.id {
+        "flyer" => {
+            let m = &d.ls.materials["steel"];
+            let v0 =
+                d.ls.scene
+                    .bodies
+                    .iter()
+                    .find_map(|b| match b.velocity {
+                        scene::InitialVelocity::Uniform { vx, vy } => Some(vx.hypot(vy)),
+                        _ => None,
+                    })
+                    .unwrap_or(f64::NAN);
+            let r = m.density * m.longitudinal_sound_speed() * v0;
+            let v = f(s, "measured.contact_stress_pa");
+            let e = v.map(|v| rel(v, r));
+            push(
+                "elastic flyer: stress behind the front",
+                v.map_or("–".into(), |v| {
+                    format!("σ = {:.3e} Pa ({})", v, pct(e.unwrap_or(f64::NAN)))
+                }),
+                format!("ρ c_L v₀ = {r:.4e} Pa"),
+                "5 %",
+                e.map(|e| e.abs() <= 0.05),
+            );
+        }
+        "plate" => {
+            let t_ref = 0.2541;
+            let c0 = d.ls.materials["plate"].bulk_sound_speed();
+            let a_ref = 0.01 * c0 * t_ref / (2.0 * std::f64::consts::PI);
+            let t = f(s, "measured.tip_period_s");
+            let a = f(s, "measured.tip_amplitude_m");
+            push(
+                "oscillating plate: period",
+                t.map_or("–".into(), |t| {
+                    format!("T = {} s ({})", num(t), pct(rel(t, t_ref)))
+                }),
+                "0.2541 s (thin plate)".into(),
+                "3 %",
+                t.map(|t| rel(t, t_ref).abs() <= 0.03),
+            );
+            push(
+                "oscillating plate: amplitude",
+                a.map_or("–".into(), |a| {
+                    format!("A = {} m ({})", num(a), pct(rel(a, a_ref)))
+                }),
+                format!("V_f c₀/ω = {} m", num(a_ref)),
+                "10 %",
+                a.map(|a| rel(a, a_ref).abs() <= 0.10),
+            );
+        }
+        "segal" => {
+            let r = 2.0 / 3f64.sqrt();
+            let v = f(s, "mean_probe_eq_strain");
+            push(
+                "Segal's ideal ECAP: steady strain",
+                v.map_or("–".into(), |v| {
+                    format!(
+                        "{} ({}), KE/IE {}",
+                        num(v),
+                        pct(rel(v, r)),
+                        f(s, "max_ke_ie_ratio").map_or("–".into(), |k| format!("{k:.3}"))
+                    )
+                }),
+                "2/√3 = 1.155".into(),
+                "5 %",
+                v.map(|v| rel(v, r).abs() <= 0.05),
+            );
+        }
+        id @ ("fe_can" | "al_can") => {
+            let (paper, fe) = if id == "fe_can" {
+                (1.31, 1.24)
+            } else {
+                (1.19, 1.13)
+            };
+            let v = f(s, "mean_probe_eq_strain");
+            let core = f(s, "bodies.core.invalid").unwrap_or(0.0);
+            let can = f(s, "bodies.can.invalid").unwrap_or(0.0);
+            push(
+                &format!("{id}: mean probe strain"),
+                v.map_or("– (no probe holds material)".into(), |v| {
+                    format!("{} ({} from the paper's SPH)", num(v), pct(rel(v, paper)))
+                }),
+                format!("paper: {paper} (FE {fe})"),
+                "10 %",
+                Some(v.is_some_and(|v| rel(v, paper).abs() <= 0.10)),
+            );
+            if id == "fe_can" {
+                let dmax = f(s, "bodies.core.max_damage");
+                push(
+                    "fe_can: core intact",
+                    format!(
+                        "{} core particles failed, core D max {}",
+                        grouped(core as u64),
+                        dmax.map_or("–".into(), |d| format!("{d:.2}"))
+                    ),
+                    "no crack, core D < 0.16".into(),
+                    "none failed",
+                    Some(core == 0.0 && dmax.is_some_and(|d| d < 0.16)),
+                );
+            } else {
+                push(
+                    "al_can: can and core crack",
+                    format!(
+                        "{} core and {} can particles failed",
+                        grouped(core as u64),
+                        grouped(can as u64)
+                    ),
+                    "both crack".into(),
+                    "both fail",
+                    Some(core > 0.0 && can > 0.0),
+                );
+            }
+        }
+        "mg_bare" => {
+            let n = f(s, "bodies.billet.invalid").unwrap_or(0.0);
+            let dist = f(s, "first_invalid.distance_to_inner_corner");
+            push(
+                "bare Mg: cracks from the inner corner",
+                format!(
+                    "{} failed, the first {} from the inner corner",
+                    grouped(n as u64),
+                    dist.map_or("–".into(), |d| format!("{:.2} mm", 1e3 * d))
+                ),
+                "cracks from the inner corner".into(),
+                "first within 3 mm",
+                Some(dist.is_some_and(|d| d <= 0.003)),
+            );
+        }
+        _ => {}
+    }
+    out
+}
+
+fn summary_table(cs: &[Check]) -> String {
+    let mut m = String::from("| case | result | reference | bar | |\n|---|---|---|---|---|\n");
+    for c in cs {
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {} | {} |",
+            c.what,
+            c.result,
+            c.reference,
+            c.bar,
+            mark(c.pass)
+        );
+    }
+    m
+}
+
+fn closed_form_table(cs: &[Check]) -> String {
+    let mut m = String::from(
+        "| case | command | result | reference | bar | |\n|---|---|---|---|---|---|\n",
+    );
+    for c in cs
+        .iter()
+        .filter(|c| ["flyer", "plate", "segal"].contains(&c.case))
+    {
+        let _ = writeln!(
+            m,
+            "| {} | `{}` | {} | {} | {} | {} |",
+            c.what,
+            c.command,
+            c.result,
+            c.reference,
+            c.bar,
+            mark(c.pass)
+        );
+    }
+    m
+}
+
+fn ecap_table(done: &[Done]) -> String {
+    let mut m = String::from(
+        "| scene | command | particles | steps | wall s | `mean_probe_eq_strain` | invalid (core or billet / can) | plastic strain at σ₁ > 0 | `max_ke_ie_ratio` | `first_invalid` | peak punch force (N/m) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for d in done
+        .iter()
+        .filter(|d| ["fe_can", "al_can", "mg_bare"].contains(&d.case.id))
+    {
+        let s = &d.summary;
+        let main = if d.case.id == "mg_bare" {
+            "billet"
+        } else {
+            "core"
+        };
+        let probes: Vec<f64> = s["probes"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|p| p["eq_strain"].as_f64()).collect())
+            .unwrap_or_default();
+        let empty = s["probes"].as_array().map_or(0, |a| a.len()) - probes.len();
+        let strain = f(s, "mean_probe_eq_strain").map_or("–".into(), |v| {
+            let lo = probes.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = probes.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let mut t = format!("{v:.3} (probes {lo:.2}–{hi:.2}");
+            if empty > 0 {
+                let _ = write!(t, ", {empty} empty");
+            }
+            t + ")"
+        });
+        let inv = |b: &str| {
+            Some(format!(
+                "{} of {}",
+                grouped(f(s, &format!("bodies.{b}.invalid"))? as u64),
+                grouped(f(s, &format!("bodies.{b}.particles"))? as u64)
+            ))
+        };
+        let invalid = match (inv(main), inv("can")) {
+            (Some(a), Some(b)) => format!("{a} / {b}"),
+            (Some(a), None) => a,
+            _ => "–".into(),
+        };
+        let tens = f(s, &format!("bodies.{main}.plastic_sigma1_tensile_fraction"))
+            .map_or("–".into(), |x| format!("{:.1} %", 100.0 * x));
+        let fi = &s["first_invalid"];
+        let first = if fi.is_null() {
+            "none".to_string()
+        } else {
+            format!(
+                "{}, {} from the inner corner, {} ms, η = {}",
+                fi["body"].as_str().unwrap_or("?"),
+                fi["distance_to_inner_corner"]
+                    .as_f64()
+                    .map_or("–".into(), |d| format!("{:.1} mm", 1e3 * d)),
+                fi["time"]
+                    .as_f64()
+                    .map_or("–".into(), |t| format!("{:.2}", 1e3 * t)),
+                fi["eta"]
+                    .as_f64()
+                    .map_or("–".into(), |e| format!("{e:+.2}"))
+            )
+        };
+        let _ = writeln!(
+            m,
+            "| `{}` | `{}` | {} | {} | {:.0} | {strain} | {invalid} | {tens} | {} | {first} | {} |",
+            d.case.id,
+            d.command,
+            grouped(s["particles"].as_u64().unwrap_or(0)),
+            grouped(s["steps"].as_u64().unwrap_or(0)),
+            s["wall_seconds"].as_f64().unwrap_or(f64::NAN),
+            f(s, "max_ke_ie_ratio").map_or("–".into(), |k| format!("{k:.3}")),
+            f(s, "peak_punch_force_n_per_m").map_or("–".into(), |p| format!("{p:.3e}")),
+        );
+    }
+    m
+}
+
+/// Runs `ecap-ecs validate`.
+pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
+    if let Some(n) = a.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()?;
+    }
+    let known: Vec<&str> = CASES.iter().map(|c| c.id).collect();
+    if let Some(bad) = a.only.iter().find(|o| !known.contains(&o.as_str())) {
+        anyhow::bail!("--only {bad}: no such case; allowed: {}", known.join(", "));
+    }
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from(if a.quick {
+            "out/validate-quick"
+        } else {
+            "out/validate"
+        })
+    });
+    let doc = a.doc.clone().unwrap_or_else(|| {
+        if a.quick {
+            out.join("verification.md")
+        } else {
+            PathBuf::from("docs/verification.md")
+        }
+    });
+    let started = std::time::Instant::now();
+    let mut done = Vec::new();
+    let cases: Vec<&'static Case> = CASES
+        .iter()
+        .filter(|c| a.only.is_empty() || a.only.iter().any(|o| o == c.id))
+        .collect();
+    for (k, c) in cases.iter().enumerate() {
+        let mut ov: Vec<(String, String)> = super::LEAN_OUTPUTS
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        let set: Vec<(String, String)> = if a.quick {
+            c.quick
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect()
+        } else {
+            vec![]
+        };
+        ov.extend(set.iter().cloned());
+        let (file, text) = crate::shipped::find(c.scene).expect("a shipped scene");
+        let ls = scene::load_str(text, file, &ov)?;
+        let name = file.rsplit('/').next().unwrap_or(file);
+        let command = std::iter::once(format!("ecap-ecs scene {name}"))
+            .chain(set.iter().map(|(k, v)| format!("--set {k}={v}")))
+            .collect::<Vec<_>>()
+            .join(" ");
+        if !a.quiet {
+            eprintln!("[{}/{}] {command}", k + 1, cases.len());
+        }
+        let dir = out.join(c.id);
+        let mut sim = Simulation::new(ls.clone());
+        let rep = run(
+            &mut sim,
+            &RunOptions {
+                out: Some(dir.clone()),
+                progress: !a.quiet,
+                ..Default::default()
+            },
+        )?;
+        done.push(Done {
+            case: c,
+            ls,
+            summary: rep.summary,
+            dir,
+            command,
+        });
+    }
+    let cs: Vec<Check> = done.iter().flat_map(checks).collect();
+    // Figures beside the report: docs/verification/<case>_<field>.png.
+    let stem = doc
+        .file_stem()
+        .map_or("verification".into(), |s| s.to_string_lossy().to_string());
+    let fig_dir = doc.parent().unwrap_or(Path::new(".")).join(&stem);
+    let mut figs = String::new();
+    for d in &done {
+        if d.case.maps.is_empty() {
+            continue;
+        }
+        let rd = RunDir::open(&d.dir)?;
+        let last = rd.frame_file(None)?.number;
+        let mut links = Vec::new();
+        for field in d.case.maps {
+            let tmp = d.dir.join("maps");
+            let files = maps::render_frames(
+                &rd,
+                field,
+                &[last],
+                &maps::MapOptions::default(),
+                Some(&tmp),
+            )?;
+            let to = fig_dir.join(format!("{}_{field}.png", d.case.id));
+            std::fs::create_dir_all(&fig_dir)
+                .with_context(|| format!("cannot create {}", fig_dir.display()))?;
+            std::fs::copy(&files[0], &to)
+                .with_context(|| format!("cannot write {}", to.display()))?;
+            links.push(format!(
+                "![{} {field}]({stem}/{}_{field}.png)",
+                d.case.id, d.case.id
+            ));
+        }
+        let _ = writeln!(
+            figs,
+            "`{}`, last frame:\n\n{}\n",
+            d.case.id,
+            links.join("\n")
+        );
+    }
+    let mode = if a.quick {
+        "**Quick run** (`ecap-ecs validate --quick`): the die scenes at dx = 1 mm, the plate at \
+         H/dx = 10 to t = 0.3 s; coarse figures, not the verification of the shipped scenes."
+            .to_string()
+    } else {
+        "Full run (`ecap-ecs validate`): every scene as shipped.".to_string()
+    };
+    let passed = cs.iter().filter(|c| c.pass == Some(true)).count();
+    let header = format!(
+        "{mode} {} of {} checks pass; {} runs, {:.0} s wall on {} threads, ecap-ecs {}.",
+        passed,
+        cs.len(),
+        done.len(),
+        started.elapsed().as_secs_f64(),
+        rayon::current_num_threads(),
+        env!("CARGO_PKG_VERSION")
+    );
+    let text = TEMPLATE
+        .replace("{{header}}", &header)
+        .replace("{{summary}}", summary_table(&cs).trim_end())
+        .replace("{{closed_form}}", closed_form_table(&cs).trim_end())
+        .replace("{{ecap}}", ecap_table(&done).trim_end())
+        .replace("{{figures}}", figs.trim_end());
+    if let Some(p) = doc.parent()
+        && !p.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
+    }
+    std::fs::write(&doc, text).with_context(|| format!("cannot write {}", doc.display()))?;
+    println!("{}", doc.display());
+    // The README's summary table.
+    let readme = a
+        .readme
+        .clone()
+        .or_else(|| (!a.quick).then(|| PathBuf::from("README.md")));
+    if let Some(r) = readme
+        && let Ok(old) = std::fs::read_to_string(&r)
+    {
+        let (open, close) = ("<!-- validate -->", "<!-- /validate -->");
+        match (old.find(open), old.find(close)) {
+            (Some(i), Some(j)) if i < j => {
+                let new = format!("{}{open}\n{}{}", &old[..i], summary_table(&cs), &old[j..]);
+                std::fs::write(&r, new).with_context(|| format!("cannot write {}", r.display()))?;
+                println!("{}", r.display());
+            }
+            _ if a.readme.is_some() => anyhow::bail!(
+                "{}: no `{open}` … `{close}` block for the summary table",
+                r.display()
+            ),
+            _ => {}
+        }
+    }
+    // A miss is a result, not a failure of the command: the report says which.
+    eprintln!("{passed} of {} checks pass", cs.len());
+    Ok(ExitCode::SUCCESS)
+}
