@@ -29,7 +29,8 @@ fn f64s(t: &ecap_ecs::export::Table, c: &str) -> Vec<f64> {
 
 /// The plate at H/dx = 5 and 10 to the first return through the rest position (0.18 s; the
 /// period is twice that crossing's time): the whole study, its three files, and the period's
-/// error falling with dx (measured: +25.8 % and +7.6 %, about 20 s in release mode).
+/// error falling with dx (H/dx = 10: +7.6 %, as `plate_period_at_h_dx_10`; under a minute in
+/// release mode).
 #[test]
 fn plate_study_error_falls_with_dx() {
     let ls = load(
@@ -225,10 +226,8 @@ fn bad_studies_are_refused() {
         "dx",
     );
     bad(
-        &format!(
-            r#"Study(name: "a", scene: "fe_can.ron", vary: Zip([Axis(path: "numerics.dx", values: [0.001])]),
-                quantities: [Quantity(name: "steps", path: "steps")])"#
-        ),
+        r#"Study(name: "a", scene: "fe_can.ron", vary: Zip([Axis(path: "numerics.dx", values: [0.001])]),
+            quantities: [Quantity(name: "steps", path: "steps")])"#,
         "not a table column already",
     );
     assert!(" 3/2".trim().parse::<Shard>().is_err());

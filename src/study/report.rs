@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// A number with four significant digits, scientific outside 10⁻³–10⁶.
+/// A number with four significant digits, scientific outside 10⁻⁴–10⁶.
 pub fn num(x: f64) -> String {
     if !x.is_finite() {
         return format!("{x}");
@@ -18,7 +18,7 @@ pub fn num(x: f64) -> String {
         return "0".into();
     }
     let a = x.abs();
-    if !(1e-3..1e6).contains(&a) {
+    if !(1e-4..1e6).contains(&a) {
         return format!("{x:.3e}");
     }
     let digits = (3 - a.log10().floor() as i32).max(0) as usize;
@@ -32,7 +32,7 @@ pub fn num(x: f64) -> String {
 
 fn err_text(kind: ErrorKind, e: f64) -> String {
     match kind {
-        ErrorKind::Relative => format!("{:+.2} %", 100.0 * e),
+        ErrorKind::Relative => format!("{:+.2} %", 100.0 * e).replace('-', "−"),
         ErrorKind::Absolute => format!("{e:+.3e}"),
     }
 }
@@ -417,11 +417,10 @@ pub fn plot(ls: &LoadedStudy, rows: &[Row], an: &Analysis, path: &Path) -> anyho
                         .collect::<Vec<_>>()
                         .join(" ");
                     chart
-                        .draw_series(std::iter::once(Text::new(
-                            label,
-                            (p.1, p.2),
-                            ("sans-serif", 15).into_font(),
-                        )))
+                        .draw_series(std::iter::once(
+                            EmptyElement::at((p.1, p.2))
+                                + Text::new(label, (9, -20), ("sans-serif", 15).into_font()),
+                        ))
                         .map_err(perr)?;
                 }
             }

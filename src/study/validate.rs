@@ -120,7 +120,7 @@ fn rel(v: f64, r: f64) -> f64 {
 }
 
 fn pct(e: f64) -> String {
-    format!("{:+.1} %", 100.0 * e)
+    format!("{:+.1} %", 100.0 * e).replace('-', "−")
 }
 
 fn mark(p: Option<bool>) -> &'static str {
@@ -135,7 +135,7 @@ fn grouped(n: u64) -> String {
     let s = n.to_string();
     let mut out = String::new();
     for (i, c) in s.chars().enumerate() {
-        if i > 0 && (s.len() - i) % 3 == 0 {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
             out.push(',');
         }
         out.push(c);
@@ -528,7 +528,7 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     };
     let passed = cs.iter().filter(|c| c.pass == Some(true)).count();
     let header = format!(
-        "{mode} {} of {} checks pass; {} runs, {:.0} s wall on {} threads, ecap-ecs {}.",
+        "{mode} {} of {} checks pass; {} runs, {:.0} s wall, {} worker thread(s), ecap-ecs {}.",
         passed,
         cs.len(),
         done.len(),
