@@ -1,4 +1,5 @@
-//! Every file under `scenes/` loads and steps a few steps (as PySPH runs each example once).
+//! Every scene under `scenes/` loads and steps a few steps (as PySPH runs each example once);
+//! `scenes/studies/` holds study files, checked in `tests/study.rs`.
 
 mod common;
 
@@ -9,6 +10,9 @@ fn ron_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
         if p.is_dir() {
+            if p.file_name().is_some_and(|n| n == "studies") {
+                continue;
+            }
             ron_files(&p, out);
         } else if p.extension().is_some_and(|x| x == "ron") {
             out.push(p);
