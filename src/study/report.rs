@@ -216,13 +216,18 @@ pub fn markdown(ls: &LoadedStudy, rows: &[Row], an: &Analysis) -> String {
         }
         let _ = writeln!(m, "| {} |", c.join(" | "));
     }
-    let _ = writeln!(
+    let _ = write!(
         m,
         "\n★: on the Pareto front of |error| against wall seconds (no other variant is both \
-         faster and closer). `order`: p in error ∝ hᵖ between the row and the next coarser \
-         along `{}`.\n",
-        s.spacing.as_deref().unwrap_or("-")
+         faster and closer)."
     );
+    if let Some(sp) = &s.spacing {
+        let _ = write!(
+            m,
+            " `order`: p in error ∝ hᵖ between the row and the next coarser along `{sp}`."
+        );
+    }
+    let _ = writeln!(m, "\n");
     let _ = writeln!(m, "## References\n");
     for (qi, q) in s.quantities.iter().enumerate() {
         let qa = &an.quantities[qi];
