@@ -19,6 +19,7 @@ pub mod schedule;
 pub mod setup;
 pub mod shipped;
 pub mod state;
+pub mod study;
 mod table;
 pub mod vtk;
 
