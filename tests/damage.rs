@@ -285,48 +285,10 @@ fn uncoupled_damage_with_non_positive_fracture_strain_reads_critical() {
     assert!(world.resource::<DamageLog>().first_critical.is_some());
 }
 
-/// Uncoupled damage does not soften: the return mapping of a particle carrying D = 0.5 brings
-/// σ_eq to the intact Johnson-Cook yield stress; coupled, to the softened one of (9).
-#[test]
-fn uncoupled_damage_does_not_soften_the_yield_stress() {
-    use ecap_ecs::systems::constitutive::constitutive;
-    let spec = lookup("pure_mg_calibrated").unwrap();
-    let jc = spec.johnson_cook().unwrap().clone();
-    for coupled in [true, false] {
-        let mut world = World::new();
-        world.insert_resource(MaterialTable {
-            entries: vec![("mg".to_string(), spec.clone())],
-        });
-        world.insert_resource(SimClock::default());
-        insert_config_coupled(&mut world, 2.5e-4, coupled);
-        let mut b = bundle(0, 0, &spec, DVec2::ZERO, DVec2::ZERO);
-        // A deviatoric trial stress far above yield: pure shear τ_xy = 400 MPa.
-        b.stress.tau = [0.0, 0.0, 0.0, 400e6];
-        b.stress.eps_p = 0.2;
-        b.damage.d = 0.5;
-        world.spawn(b);
-        let mut sched = Schedule::default();
-        sched.add_systems(constitutive);
-        sched.run(&mut world);
-        let mut q = world.query::<&Stress>();
-        let st = q.single(&world).unwrap();
-        let d = if coupled { 0.5 } else { 0.0 };
-        // The return maps onto the yield stress at the ε_p the step started from.
-        let y = jc.yield_stress(0.2, st.eps_rate, d, spec.temperature);
-        assert!(st.dep > 0.0);
-        assert!(
-            (st.seq - y).abs() < 1e-6 * y,
-            "coupled {coupled}: σ_eq {} vs Y {y}",
-            st.seq
-        );
-    }
-}
-
-/// Eroding damage removes a particle at D_c without softening it first: the return mapping
-/// of a particle carrying D = 0.5 brings σ_eq to the intact Johnson-Cook yield stress, as an
-/// uncoupled law does, while the plan keeps the repulsion of the particles that will fail.
-#[test]
-fn eroding_damage_does_not_soften_and_plans_the_repulsion() {
+/// One return mapping of a particle carrying D = 0.5 under a deviatoric trial stress far
+/// above yield (pure shear τ_xy = 400 MPa), with invalidation and softening as given:
+/// (σ_eq after it, the Johnson-Cook yield stress at the step's ε_p read with damage `d`, Δε_p).
+fn returned(damage_coupled: bool, damage_softens: bool, d: f64) -> (f64, f64, f64) {
     use ecap_ecs::systems::constitutive::constitutive;
     let spec = lookup("pure_mg_calibrated").unwrap();
     let jc = spec.johnson_cook().unwrap().clone();
@@ -335,7 +297,7 @@ fn eroding_damage_does_not_soften_and_plans_the_repulsion() {
         entries: vec![("mg".to_string(), spec.clone())],
     });
     world.insert_resource(SimClock::default());
-    insert_config_with(&mut world, 2.5e-4, true, false);
+    insert_config_with(&mut world, 2.5e-4, damage_coupled, damage_softens);
     let mut b = bundle(0, 0, &spec, DVec2::ZERO, DVec2::ZERO);
     b.stress.tau = [0.0, 0.0, 0.0, 400e6];
     b.stress.eps_p = 0.2;
@@ -346,13 +308,33 @@ fn eroding_damage_does_not_soften_and_plans_the_repulsion() {
     sched.run(&mut world);
     let mut q = world.query::<&Stress>();
     let st = q.single(&world).unwrap();
-    let y = jc.yield_stress(0.2, st.eps_rate, 0.0, spec.temperature);
-    assert!(st.dep > 0.0);
-    assert!(
-        (st.seq - y).abs() < 1e-6 * y,
-        "σ_eq {} vs intact Y {y}",
-        st.seq
-    );
+    // The return maps onto the yield stress at the ε_p the step started from.
+    let y = jc.yield_stress(0.2, st.eps_rate, d, spec.temperature);
+    (st.seq, y, st.dep)
+}
+
+/// Uncoupled damage does not soften: the return mapping of a particle carrying D = 0.5 brings
+/// σ_eq to the intact Johnson-Cook yield stress; coupled, to the softened one of (9).
+#[test]
+fn uncoupled_damage_does_not_soften_the_yield_stress() {
+    for coupled in [true, false] {
+        let (seq, y, dep) = returned(coupled, coupled, if coupled { 0.5 } else { 0.0 });
+        assert!(dep > 0.0);
+        assert!(
+            (seq - y).abs() < 1e-6 * y,
+            "coupled {coupled}: σ_eq {seq} vs Y {y}"
+        );
+    }
+}
+
+/// Eroding damage removes a particle at D_c without softening it first: the return mapping
+/// of a particle carrying D = 0.5 brings σ_eq to the intact Johnson-Cook yield stress, as an
+/// uncoupled law does, while the plan keeps the repulsion of the particles that will fail.
+#[test]
+fn eroding_damage_does_not_soften_and_plans_the_repulsion() {
+    let (seq, y, dep) = returned(true, false, 0.0);
+    assert!(dep > 0.0);
+    assert!((seq - y).abs() < 1e-6 * y, "σ_eq {seq} vs intact Y {y}");
 
     let text = NO_DAMAGE
         .replace(
