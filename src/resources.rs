@@ -144,6 +144,13 @@ pub struct Motion {
 #[derive(Resource, Clone, Debug, Default)]
 pub struct Boundaries(pub Vec<BoundaryInfo>);
 
+impl Boundaries {
+    /// The boundaries' names, in index order.
+    pub fn names(&self) -> Vec<String> {
+        self.0.iter().map(|b| b.name.clone()).collect()
+    }
+}
+
 /// A listed pair inside the kernel support, with its kernel values.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 #[repr(C)]

@@ -336,21 +336,7 @@ fn eroding_damage_does_not_soften_and_plans_the_repulsion() {
     assert!(dep > 0.0);
     assert!((seq - y).abs() < 1e-6 * y, "σ_eq {seq} vs intact Y {y}");
 
-    let text = NO_DAMAGE
-        .replace(
-            r#""steel": Custom"#,
-            r#""mg": Library("pure_mg_calibrated"), "steel": Custom"#,
-        )
-        .replace(r#"material: "steel""#, r#"material: "mg""#);
-    let ls = scene::load_str(
-        &text,
-        "mini.ron",
-        &[(
-            "numerics.damage_coupling".to_string(),
-            "Erosion".to_string(),
-        )],
-    )
-    .unwrap();
+    let ls = mini_mg("Erosion");
     let p = plan(&ls);
     assert!(p.has("damage") && p.has("repulsion"), "{}", p.describe());
     let s = p.systems.iter().find(|s| s.name == "damage").unwrap();
@@ -365,21 +351,7 @@ fn eroding_damage_does_not_soften_and_plans_the_repulsion() {
 /// repulsion, since no particle can become invalid.
 #[test]
 fn uncoupled_damage_plans_damage_without_repulsion() {
-    let text = NO_DAMAGE
-        .replace(
-            r#""steel": Custom"#,
-            r#""mg": Library("pure_mg_calibrated"), "steel": Custom"#,
-        )
-        .replace(r#"material: "steel""#, r#"material: "mg""#);
-    let ls = scene::load_str(
-        &text,
-        "mini.ron",
-        &[(
-            "numerics.damage_coupling".to_string(),
-            "Uncoupled".to_string(),
-        )],
-    )
-    .unwrap();
+    let ls = mini_mg("Uncoupled");
     let p = plan(&ls);
     assert!(p.has("damage") && !p.has("repulsion"), "{}", p.describe());
     let s = p.systems.iter().find(|s| s.name == "damage").unwrap();
@@ -392,6 +364,19 @@ fn uncoupled_damage_plans_damage_without_repulsion() {
     for _ in 0..5 {
         sim.step().unwrap();
     }
+}
+
+/// `NO_DAMAGE` with its body made of a magnesium with a damage law, loaded with
+/// `numerics.damage_coupling` set to `coupling`.
+fn mini_mg(coupling: &str) -> scene::LoadedScene {
+    let text = NO_DAMAGE
+        .replace(
+            r#""steel": Custom"#,
+            r#""mg": Library("pure_mg_calibrated"), "steel": Custom"#,
+        )
+        .replace(r#"material: "steel""#, r#"material: "mg""#);
+    let overrides = [("numerics.damage_coupling".to_string(), coupling.to_string())];
+    scene::load_str(&text, "mini.ron", &overrides).unwrap()
 }
 
 const NO_DAMAGE: &str = r#"

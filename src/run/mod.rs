@@ -516,13 +516,7 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
     } else {
         summary::Status::Stopped
     };
-    let names: Vec<String> = sim
-        .world
-        .resource::<Boundaries>()
-        .0
-        .iter()
-        .map(|b| b.name.clone())
-        .collect();
+    let names = sim.world.resource::<Boundaries>().names();
     let facts = summary::RunFacts {
         status,
         failure: failure.clone(),

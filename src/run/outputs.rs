@@ -249,13 +249,7 @@ fn frame_table(st: &State, sim: &Simulation, t: f64, step: u64) -> Table {
 
 /// `boundaries.parquet`: every boundary particle's boundary, position and normal.
 fn write_boundaries(sim: &mut Simulation, path: &Path) -> anyhow::Result<()> {
-    let names: Vec<String> = sim
-        .world
-        .resource::<Boundaries>()
-        .0
-        .iter()
-        .map(|b| b.name.clone())
-        .collect();
+    let names = sim.world.resource::<Boundaries>().names();
     let mut q = sim.world.query::<&BoundaryParticle>();
     let ps: Vec<BoundaryParticle> = q.iter(&sim.world).copied().collect();
     let mut tb = Table::new();
