@@ -154,8 +154,14 @@ impl Default for Damage {
 pub struct Energy {
     /// Specific internal energy e, J/kg.
     pub e: f64,
-    /// de/dt, W/kg.
+    /// The part of de/dt booked at the kick (the heat of the artificial viscosity; the
+    /// pressure and deviatoric work of a drift are booked into `e` by the constitutive
+    /// pass), W/kg.
     pub de: f64,
+    /// The power of the artificial stress on the particle, W/kg: work a numerical force does
+    /// on the flow, booked by the energy audit beside the boundaries' work, not in `e`.
+    #[serde(default)]
+    pub de_art: f64,
 }
 
 /// A boundary particle of a wall or the punch (penalty contact only).

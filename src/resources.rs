@@ -163,6 +163,16 @@ pub struct FrictionHeat {
     pub bodies: f64,
 }
 
+/// The power of the artificial stress on the material in the step just computed, W/m:
+/// Σᵢ mᵢ `Energy::de_art`. A numerical force, like the hourglass control of a finite-element
+/// code, it does work on the flow; the energy audit integrates it beside the boundaries'
+/// work ([`crate::run::energy`]).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct ArtificialStressWork {
+    /// W/m.
+    pub power: f64,
+}
+
 /// A listed pair inside the kernel support, with its kernel values.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 #[repr(C)]

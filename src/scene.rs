@@ -500,7 +500,21 @@ pub struct RunSpec {
     /// against the stricter 0.05 bar.
     #[serde(default = "d_max_ke_ie")]
     pub max_ke_ie_ratio: Option<f64>,
+    /// The largest share of the work put in (E₀ + W, the energy audit's) by which kinetic
+    /// plus internal energy and friction heat may exceed it (default 0.1; `None` switches the
+    /// check off); checked after the punch's ramp. A sample above it stops the run with a
+    /// diagnostic (quantity `energy`, the body with the most internal energy): the time
+    /// integration is making energy. The audit's `balanced` reports the run against 5 %.
+    #[serde(default = "d_max_energy_created")]
+    pub max_energy_created: Option<f64>,
 }
+
+fn d_max_energy_created() -> Option<f64> {
+    Some(DEFAULT_MAX_ENERGY_CREATED)
+}
+
+/// The default of [`RunSpec::max_energy_created`].
+pub const DEFAULT_MAX_ENERGY_CREATED: f64 = 0.1;
 
 fn d_max_ke_ie() -> Option<f64> {
     Some(DEFAULT_MAX_KE_IE)
@@ -930,6 +944,9 @@ fn check_rect(field: &str, r: &Rect) -> Result<(), Invalid> {
 fn validate(scene: &Scene) -> Result<BTreeMap<String, MaterialSpec>, Invalid> {
     check_numerics(&scene.numerics)?;
     range("run.end_time", scene.run.end_time, 0.0, 1e6, false)?;
+    if let Some(k) = scene.run.max_energy_created {
+        range("run.max_energy_created", k, 0.0, 1e6, false)?;
+    }
     if let Some(k) = scene.run.max_ke_ie_ratio {
         range("run.max_ke_ie_ratio", k, 0.0, 1e6, false)?;
     }

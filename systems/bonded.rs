@@ -14,7 +14,9 @@
 //!   magnesium particle's density (4.4 times its own);
 //! - [`bonded_forces`], with the contacts: the momentum and energy terms of the pair in the
 //!   form dvᵢ/dt += Σⱼ mⱼ [(σᵢ + σⱼ)/(ρᵢρⱼ) + (Rᵢ + Rⱼ)/(ρᵢρⱼ) fᵢⱼⁿ − Πᵢⱼ I]·∇ᵢWᵢⱼ,
-//!   deᵢ/dt += ½ Σⱼ mⱼ [(Pᵢ + Pⱼ)/(ρᵢρⱼ) + Πᵢⱼ] vᵢⱼ·∇ᵢWᵢⱼ. The form of eq. (17),
+//!   deᵢ/dt += ½ Σⱼ mⱼ Πᵢⱼ vᵢⱼ·∇ᵢWᵢⱼ and the artificial stress's power (the pressure and
+//!   deviatoric work of the interface pairs reach e through the density and strain rate
+//!   above, in the constitutive pass's drift work). The form of eq. (17),
 //!   σᵢ/ρᵢ² + σⱼ/ρⱼ², is not zero for a uniform stress across a density jump (a magnesium
 //!   particle next to iron feels (ρ_Fe/ρ_Mg)² times its due share of the iron side): measured
 //!   in `tests/bonded.rs`, it blows a steel–magnesium pair apart within 6 µs. The form
@@ -166,6 +168,7 @@ pub fn bonded_forces(
     nl: Res<NeighborList>,
     cfg: Res<SimConfig>,
     mut rows: Local<InterfaceRows>,
+    mut art_work: ResMut<crate::resources::ArtificialStressWork>,
 ) {
     let Some((kin, part, mat, den, st, dmg, mut acc, mut en)) = particle_table!(q) else {
         return;
@@ -187,7 +190,7 @@ pub fn bonded_forces(
         let (a, rho2) = (&st[i].art, den[i].rho * den[i].rho);
         [a[0] * rho2, a[2] * rho2, a[2] * rho2, a[1] * rho2]
     };
-    let terms: Vec<Option<(DVec2, f64)>> = rows
+    let terms: Vec<Option<(DVec2, f64, f64)>> = rows
         .par_iter()
         .map(|&i| {
             let i = i as usize;
@@ -198,6 +201,7 @@ pub fn bonded_forces(
             let (si, ri) = (sigma(i), r_of(i));
             let mut a = DVec2::ZERO;
             let mut de = 0.0;
+            let mut de_art = 0.0;
             let any = cross_pairs(i, &nl, kin, dmg, k, |j, xij, vij, w, f| {
                 let g = xij * f;
                 let rhoj = den[j].rho;
@@ -216,9 +220,13 @@ pub fn bonded_forces(
                         x.powf(cfg.art_n)
                     };
                     let rj = r_of(j);
+                    let mut ag = DVec2::ZERO;
                     for c in 0..4 {
-                        s[c] += fa * (ri[c] + rj[c]) * inv;
+                        let t = fa * (ri[c] + rj[c]) * inv;
+                        s[c] += t;
+                        ag[c / 2] += t * g[c % 2];
                     }
+                    de_art += 0.5 * part[j].mass * vij.dot(ag);
                 }
                 let pv = viscosity(
                     [vij.x, vij.y],
@@ -233,18 +241,20 @@ pub fn bonded_forces(
                 s[3] -= pv;
                 let mj = part[j].mass;
                 a += mj * DVec2::new(s[0] * g.x + s[1] * g.y, s[2] * g.x + s[3] * g.y);
-                de += 0.5 * mj * ((den[i].p + den[j].p) * inv + pv) * vij.dot(g);
+                de += 0.5 * mj * pv * vij.dot(g);
             });
-            any.then_some((a, de))
+            any.then_some((a, de, de_art))
         })
         .collect();
     let acc = acc.bypass_change_detection();
     let en = en.bypass_change_detection();
     for (&i, t) in rows.iter().zip(terms) {
         let i = i as usize;
-        if let Some((a, de)) = t {
+        if let Some((a, de, de_art)) = t {
             acc[i].a += a;
             en[i].de += de;
+            en[i].de_art += de_art;
+            art_work.power += part[i].mass * de_art;
         }
     }
 }

@@ -17,7 +17,9 @@
 //! References: Johnson & Cook (1983); Wilkins (1964) radial return; Gray, Monaghan & Swift,
 //! CMAME 190 (2001) 6641 (artificial stress); the paper's eqs. (6), (9), (14)–(16).
 
-use crate::components::{Damage, Density, Kinematics, Material, Particle, StrainRate, Stress};
+use crate::components::{
+    Damage, Density, Energy, Kinematics, Material, Particle, StrainRate, Stress,
+};
 use crate::materials::Plasticity;
 use crate::particle_table;
 use crate::resources::{MaterialTable, NeighborList, SimClock, SimConfig};
@@ -114,6 +116,7 @@ pub fn artificial_stress(sxx: f64, syy: f64, sxy: f64, rho: f64, eps: f64) -> [f
 /// each row's new stress, its record for the momentum pass
 /// ([`crate::systems::momentum::MomentumRecords`]; the decision is in
 /// [`crate::systems::momentum`]).
+#[expect(clippy::type_complexity, reason = "one query over the particle table")]
 pub fn constitutive(
     mut q: Query<(
         &StrainRate,
@@ -123,6 +126,7 @@ pub fn constitutive(
         &Kinematics,
         &Particle,
         &mut Stress,
+        &mut Energy,
     )>,
     mats: Res<MaterialTable>,
     cfg: Res<SimConfig>,
@@ -130,10 +134,11 @@ pub fn constitutive(
     nl: Option<Res<NeighborList>>,
     mut records: Option<ResMut<MomentumRecords>>,
 ) {
-    let Some((sr, den, mat, dmg, kin, part, mut st)) = particle_table!(q) else {
+    let Some((sr, den, mat, dmg, kin, part, mut st, mut en)) = particle_table!(q) else {
         return;
     };
     let st = st.bypass_change_detection();
+    let en = en.bypass_change_detection();
     let n = st.len();
     let inv_s = 1.0 / cfg.time_scale;
     let art_eps = cfg.art_eps;
@@ -156,7 +161,7 @@ pub fn constitutive(
             Plasticity::Elastic => (f64::INFINITY, 1.0),
         })
         .unzip();
-    let update = |i: usize, s: &mut Stress| {
+    let update = |i: usize, s: &mut Stress, e: &mut Energy| {
         let m = &mat[i];
         let spec = &mats.entries[m.id as usize].1;
         if !dmg[i].valid {
@@ -165,6 +170,7 @@ pub fn constitutive(
             s.art = [0.0; 3];
             return;
         }
+        let tau0 = s.tau;
         s.dtau = jaumann_rate(&s.tau, &sr[i].d, sr[i].w, m.shear);
         for c in 0..4 {
             s.tau[c] += dt * s.dtau[c];
@@ -196,6 +202,7 @@ pub fn constitutive(
             let p = den[i].p;
             s.art = artificial_stress(-p + s.tau[0], -p + s.tau[1], s.tau[3], den[i].rho, art_eps);
         }
+        e.e += drift_work(&tau0, &s.tau, &sr[i].d, &den[i], m.c0, m.rho0, dt);
     };
     match records.as_deref_mut() {
         Some(rec) => {
@@ -204,25 +211,83 @@ pub fn constitutive(
             let lc = nl.as_deref().and_then(|nl| nl.correction(&cfg, n));
             rec.data.resize(n, PairData::default());
             st.par_iter_mut()
+                .zip(en.par_iter_mut())
                 .zip(rec.data.par_iter_mut())
                 .enumerate()
-                .for_each(|(i, (s, r))| {
-                    update(i, s);
+                .for_each(|(i, ((s, e), r))| {
+                    update(i, s, e);
                     *r = PairData::of(&kin[i], &part[i], &mat[i], &den[i], s, lc.map(|l| &l[i]));
                 });
             rec.step = clock.step;
         }
         None => st
             .par_iter_mut()
+            .zip(en.par_iter_mut())
             .enumerate()
-            .for_each(|(i, s)| update(i, s)),
+            .for_each(|(i, (s, e))| update(i, s, e)),
     }
+}
+
+/// The specific work of the last drift, J/kg, by the trapezoidal rule (Belytschko, Liu &
+/// Moran, *Nonlinear Finite Elements*, 2000, §6.2.3): the pressure work
+/// ½(Pⁿ⁻¹ + Pⁿ)(1/ρⁿ⁻¹ − 1/ρⁿ) over the density change of the drift (ρⁿ⁻¹ = ρⁿ − dt ρ̇) and
+/// the deviatoric work ½(τⁿ⁻¹ + τⁿ):ε̇ dt/ρⁿ (plane strain: τ:ε̇ = τ_xx ε̇_xx + τ_yy ε̇_yy +
+/// 2τ_xy ε̇_xy). The end-point stress alone, Pⁿ and τⁿ, books ½ΔP Δρ/ρ² + ½Δτ:Δε/ρ more in
+/// every step, positive whether the particle loads or unloads: energy created in every
+/// elastic oscillation, in proportion to ω dt (docs/physics.md §2.7).
+#[inline(always)]
+pub fn drift_work(
+    tau0: &[f64; 4],
+    tau: &[f64; 4],
+    d: &[f64; 3],
+    den: &Density,
+    c0: f64,
+    rho0: f64,
+    dt: f64,
+) -> f64 {
+    let rho_prev = den.rho - dt * den.drho;
+    let p_prev = c0 * c0 * (rho_prev - rho0);
+    let pressure = 0.5 * (p_prev + den.p) * (den.rho - rho_prev) / (rho_prev * den.rho);
+    let t = |c: usize| 0.5 * (tau0[c] + tau[c]);
+    let deviatoric = (t(0) * d[0] + t(1) * d[1] + 2.0 * t(3) * d[2]) * dt / den.rho;
+    pressure + deviatoric
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::materials::JohnsonCook;
+
+    /// Over one elastic cycle in 20 steps (ω dt = 0.31) a linear-elastic particle gets back
+    /// all the work it stored: the trapezoidal drift work sums to zero to within 10⁻³ of the
+    /// peak stored energy (measured 2×10⁻⁷), where the end-of-step stress alone books 0.98
+    /// times the peak energy more per cycle.
+    #[test]
+    fn drift_work_returns_an_elastic_cycle() {
+        let (rho0, c0, g, n) = (1000.0, 1000.0, 1e9, 20);
+        let (amp, gamma_amp, dt) = (1e-3, 1e-3, 1e-6);
+        let (mut trapezoid, mut endpoint) = (0.0, 0.0);
+        let state = |k: usize| {
+            let s = (2.0 * std::f64::consts::PI * k as f64 / n as f64).sin();
+            (rho0 * (1.0 + amp * s), gamma_amp * s)
+        };
+        for k in 1..=n {
+            let ((r0, g0), (r1, g1)) = (state(k - 1), state(k));
+            let den = Density {
+                rho: r1,
+                drho: (r1 - r0) / dt,
+                p: c0 * c0 * (r1 - rho0),
+            };
+            // Shear: τ_xy = G γ, ε̇_xy = γ̇/2.
+            let (t0, t1) = ([0.0, 0.0, 0.0, g * g0], [0.0, 0.0, 0.0, g * g1]);
+            let d = [0.0, 0.0, 0.5 * (g1 - g0) / dt];
+            trapezoid += drift_work(&t0, &t1, &d, &den, c0, rho0, dt);
+            endpoint += den.p * (r1 - r0) / (r0 * r1) + 2.0 * t1[3] * d[2] * dt / r1;
+        }
+        let peak = 0.5 * c0 * c0 * amp * amp + 0.5 * g * gamma_amp * gamma_amp / rho0;
+        assert!(trapezoid.abs() < 1e-3 * peak, "{trapezoid} of {peak}");
+        assert!(endpoint > 0.5 * peak, "{endpoint} of {peak}");
+    }
 
     fn mg() -> JohnsonCook {
         JohnsonCook {

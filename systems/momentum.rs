@@ -4,15 +4,15 @@
 //! dvᵢ/dt = Σⱼ mⱼ [σᵢ/ρᵢ² + σⱼ/ρⱼ² + (R̃ᵢ + R̃ⱼ) fᵢⱼⁿ − Πᵢⱼ I] · ∇ᵢWᵢⱼ,  σ = −P I + τ,
 //! Πᵢⱼ = (−α c̄ μᵢⱼ + β μᵢⱼ²)/ρ̄ᵢⱼ for vᵢⱼ·xᵢⱼ < 0, μᵢⱼ = h vᵢⱼ·xᵢⱼ/(rᵢⱼ² + 0.01h²),
 //! fᵢⱼ = W(rᵢⱼ)/W(dx), R̃ = R/ρ² from the tensile principal stresses (see constitutive);
-//! deᵢ/dt = ½ Σⱼ mⱼ (Pᵢ/ρᵢ² + Pⱼ/ρⱼ² + Πᵢⱼ) vᵢⱼ·∇ᵢWᵢⱼ + τᵢ:ε̇ᵢ/ρᵢ
-//! (plane strain: τ:ε̇ = τ_xx ε̇_xx + τ_yy ε̇_yy + 2τ_xy ε̇_xy), zero for an invalid particle.
+//! deᵢ/dt = ½ Σⱼ mⱼ Πᵢⱼ vᵢⱼ·∇ᵢWᵢⱼ (the viscosity's heat), zero for an invalid particle,
+//! and the power of the artificial stress ½ Σⱼ mⱼ vᵢⱼ·fᵢⱼⁿ(R̃ᵢ + R̃ⱼ)∇ᵢWᵢⱼ (`Energy::de_art`,
+//! summed into [`ArtificialStressWork`] for the energy audit, not into e).
 //!
-//! The deviatoric work τ:ε̇/ρ is added where each particle's pair sums are read back, not by
-//! a system of its own: the stress, strain rate and density it reads are the same there, and
-//! `½ Σ + τ:ε̇/ρ` is one addition either way (see
-//! `docs/decisions/0008-deviatoric-work-in-the-momentum-pass.md`). An extension that adds to
-//! de/dt (adiabatic heating, say) goes in [`crate::schedule::SphSet::Energy`], after this
-//! system and the contacts.
+//! The pressure and deviatoric work of (18), ½ Σⱼ mⱼ (Pᵢ/ρᵢ² + Pⱼ/ρⱼ²) vᵢⱼ·∇ᵢWᵢⱼ + τᵢ:ε̇ᵢ/ρᵢ,
+//! are booked into e by the constitutive pass over the drift that made them, by the
+//! trapezoidal rule ([`crate::systems::constitutive::drift_work`], docs/physics.md §2.7). An
+//! extension that adds to de/dt (adiabatic heating, say) goes in
+//! [`crate::schedule::SphSet::Energy`], after this system and the contacts.
 //!
 //! The paper's (17) writes a leading minus with σ; with σ = −P I + τ the sign above is the one
 //! that makes pressure repulsive (Monaghan 2005, eq. (3.5) for P alone; docs/physics.md
@@ -62,11 +62,11 @@
 //! equation).
 
 use crate::components::{
-    Acceleration, Damage, Density, Energy, Kinematics, Material, Particle, StrainRate, Stress,
+    Acceleration, Damage, Density, Energy, Kinematics, Material, Particle, Stress,
 };
 use crate::lanes::{Lane, Width};
 use crate::particle_table;
-use crate::resources::{NeighborList, SimClock, SimConfig};
+use crate::resources::{ArtificialStressWork, NeighborList, SimClock, SimConfig};
 use crate::systems::neighbors::{PairScratch, pair_finish, pair_pass, pair_pass_active_rows};
 use bevy_ecs::change_detection::ContiguousRef;
 use bevy_ecs::prelude::*;
@@ -116,8 +116,8 @@ pub struct PairData {
     pub c0: f64,
     /// Mass.
     pub mass: f64,
-    /// P/ρ².
-    pub p: f64,
+    /// Unused: keeps the record sixteen f64, so that [`PairData::groups`] reads no padding.
+    pub spare: f64,
     /// Position.
     pub x: DVec2,
     /// Velocity.
@@ -141,7 +141,7 @@ const _: () = {
     assert!(offset_of!(PairData, rho) == 64);
     assert!(offset_of!(PairData, c0) == 72);
     assert!(offset_of!(PairData, mass) == 80);
-    assert!(offset_of!(PairData, p) == 88);
+    assert!(offset_of!(PairData, spare) == 88);
     assert!(offset_of!(PairData, x) == 96);
     assert!(offset_of!(PairData, v) == 112);
 };
@@ -176,7 +176,7 @@ impl PairData {
             rho: den.rho,
             c0: mat.c0,
             mass: part.mass,
-            p: p * ri2,
+            spare: 0.0,
             x: kin.x,
             v: kin.v,
         }
@@ -200,6 +200,7 @@ pub struct MomentumRecords {
 /// SPH acceleration and de/dt of every valid particle (overwrites `Acceleration` and
 /// `Energy::de`).
 #[expect(clippy::type_complexity, reason = "one query over the particle table")]
+#[expect(clippy::too_many_arguments, reason = "a system's parameters")]
 pub fn momentum(
     mut q: Query<(
         Ref<Kinematics>,
@@ -208,7 +209,6 @@ pub fn momentum(
         Ref<Density>,
         Ref<Stress>,
         &Damage,
-        &StrainRate,
         &mut Acceleration,
         &mut Energy,
     )>,
@@ -217,9 +217,10 @@ pub fn momentum(
     clock: Res<SimClock>,
     records: Option<Res<MomentumRecords>>,
     mut buf: Local<PairBuffer>,
-    mut scr: Local<PairScratch<[f64; 3]>>,
+    mut scr: Local<PairScratch<[f64; 4]>>,
+    mut art_work: ResMut<ArtificialStressWork>,
 ) {
-    let Some((kin, part, mat, den, st, dmg, sr, mut acc, mut en)) = particle_table!(q) else {
+    let Some((kin, part, mat, den, st, dmg, mut acc, mut en)) = particle_table!(q) else {
         return;
     };
     let (kin, kt) = ContiguousRef::split(kin);
@@ -284,12 +285,21 @@ pub fn momentum(
         if !dmg[i].valid {
             a.a = DVec2::ZERO;
             e.de = 0.0;
+            e.de_art = 0.0;
             return;
         }
         a.a = DVec2::new(t[0], t[1]);
-        let (tau, d) = (&st[i].tau, &sr[i].d);
-        e.de = 0.5 * t[2] + (tau[0] * d[0] + tau[1] * d[1] + 2.0 * tau[3] * d[2]) / den[i].rho;
+        e.de = 0.5 * t[2];
+        e.de_art = 0.5 * t[3];
     });
+    art_work.power = match cfg.art_eps > 0.0 {
+        true => en
+            .par_iter()
+            .zip(part.par_iter())
+            .map(|(e, p)| p.mass * e.de_art)
+            .sum(),
+        false => 0.0,
+    };
 }
 
 /// The symmetric tensor `s` (xx, yy, xy) times the row-major 2×2 matrix `c`, row-major.
@@ -327,7 +337,7 @@ fn sums<const ART: bool, const POW4: bool, const STORED: bool>(
     pd: &[PairData],
     k: crate::kernel::CubicSpline,
     c: &PairConst,
-    scr: &mut PairScratch<[f64; 3]>,
+    scr: &mut PairScratch<[f64; 4]>,
 ) {
     if STORED {
         let width = match !ART || POW4 {
@@ -387,7 +397,6 @@ struct RecLanes<L> {
     rho: L,
     c0: L,
     mass: L,
-    p: L,
     x: [L; 2],
     v: [L; 2],
 }
@@ -403,7 +412,6 @@ impl<L: Lane> RecLanes<L> {
             rho: b(d.rho),
             c0: b(d.c0),
             mass: b(d.mass),
-            p: b(d.p),
             x: [b(d.x.x), b(d.x.y)],
             v: [b(d.v.x), b(d.v.y)],
         }
@@ -415,7 +423,7 @@ impl<L: Lane> RecLanes<L> {
     fn gather(d: L::Per<&PairData>, art: bool) -> Self {
         let g = L::per(|l| d[l].groups());
         let [x, y, vx, vy] = L::gather(g, 3);
-        let [rho, c0, mass, p] = L::gather(g, 2);
+        let [rho, c0, mass, _] = L::gather(g, 2);
         RecLanes {
             s: L::gather(g, 0),
             art: match art {
@@ -425,7 +433,6 @@ impl<L: Lane> RecLanes<L> {
             rho,
             c0,
             mass,
-            p,
             x: [x, y],
             v: [vx, vy],
         }
@@ -447,8 +454,8 @@ fn pair_terms<L: Lane, const ART: bool, const POW4: bool>(
     w: L,
     f: L,
     c: &PairConst,
-    sum: &mut [L::Sum; 3],
-    bj: &mut [[f64; 3]],
+    sum: &mut [L::Sum; 4],
+    bj: &mut [[f64; 4]],
     j: L::Per<usize>,
 ) {
     let b = L::splat;
@@ -467,14 +474,18 @@ fn pair_terms<L: Lane, const ART: bool, const POW4: bool>(
         b(0.0)
     };
     let mut t = [b(0.0); 4];
+    let vij = [di.v[0] - dj.v[0], di.v[1] - dj.v[1]];
+    // The power of the artificial stress on the pair, vᵢⱼ·fⁿ(R̃ᵢ + R̃ⱼ)∇ᵢWᵢⱼ per mᵢmⱼ.
+    let mut ea = b(0.0);
     for (k, tk) in t.iter_mut().enumerate() {
         *tk = di.s[k] + dj.s[k];
         if ART {
-            *tk = *tk + fa * (di.art[k] + dj.art[k]);
+            let a = fa * (di.art[k] + dj.art[k]);
+            *tk = *tk + a;
+            ea = ea + vij[k / 2] * a * [gx, gy][k % 2];
         }
     }
     let [mut sxx, sxy, syx, mut syy] = t;
-    let vij = [di.v[0] - dj.v[0], di.v[1] - dj.v[1]];
     let pv = viscosity(
         vij,
         xij,
@@ -488,10 +499,18 @@ fn pair_terms<L: Lane, const ART: bool, const POW4: bool>(
     syy = syy - pv;
     let fx = sxx * gx + sxy * gy;
     let fy = syx * gx + syy * gy;
-    let e = (di.p + dj.p + pv) * (vij[0] * gx + vij[1] * gy);
+    let e = pv * (vij[0] * gx + vij[1] * gy);
     L::sum_add(&mut sum[0], dj.mass * fx);
     L::sum_add(&mut sum[1], dj.mass * fy);
     L::sum_add(&mut sum[2], dj.mass * e);
+    if ART {
+        L::sum_add(&mut sum[3], dj.mass * ea);
+    }
     let nmi = -di.mass;
-    L::scatter_add([nmi * fx, nmi * fy, di.mass * e], bj, j, [true; 3]);
+    L::scatter_add(
+        [nmi * fx, nmi * fy, di.mass * e, di.mass * ea],
+        bj,
+        j,
+        [true, true, true, ART],
+    );
 }

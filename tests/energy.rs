@@ -22,14 +22,28 @@ fn f(v: &Value, k: &str) -> f64 {
 #[test]
 fn flyer_conserves_energy_through_impact() {
     let (e, _) = audit("verification/flyer.ron", &[], &RunOptions::default());
+    flyer_checks(&e);
+    // At twice the shipped Courant number the internal energy booked with the end-of-step
+    // stress alone created 7.1 % of the energy (½ΔσΔε more in every step, loading or
+    // unloading); the trapezoidal rule keeps it within the 5 % (measured +0.9 %, at most 3.5 %
+    // on the way).
+    let (e, _) = audit(
+        "verification/flyer.ron",
+        &[("numerics.cfl", "0.5")],
+        &RunOptions::default(),
+    );
+    flyer_checks(&e);
+}
+
+fn flyer_checks(e: &Value) {
     // A fixed wall does no work: all the energy is the block's initial kinetic energy,
     // ½ m v₀², which contact turns into strain energy and back.
-    assert_eq!(f(&e, "external_work_j_per_m"), 0.0);
-    assert!(f(&e, "initial_j_per_m") > 0.0);
-    assert!(f(&e, "max_imbalance").abs() < 0.05, "{e}");
+    assert_eq!(f(e, "external_work_j_per_m"), 0.0);
+    assert!(f(e, "initial_j_per_m") > 0.0);
+    assert!(f(e, "max_imbalance").abs() < 0.05, "{e}");
     assert_eq!(e["balanced"], Value::Bool(true));
     // Frictionless: no friction heat.
-    assert_eq!(f(&e, "friction_heat_j_per_m"), 0.0);
+    assert_eq!(f(e, "friction_heat_j_per_m"), 0.0);
 }
 
 /// fe_can at dx = 1 mm to 1.2 ms with `extra` overrides: the audit and the run's directory.
@@ -59,7 +73,10 @@ fn punch_work_balances_internal_and_kinetic_energy_in_ecap() {
     assert!(f(&e, "max_imbalance").abs() < 0.05, "{e}");
     assert!(f(&e, "imbalance").abs() <= f(&e, "max_imbalance").abs());
     let (ke, ie) = (f(&e, "kinetic_j_per_m"), f(&e, "internal_j_per_m"));
-    assert!(((w - ke - ie) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
+    // The artificial stress (ε = 0.3) does work on the flow, which ends as plastic work in IE.
+    let wr = f(&e, "artificial_stress_work_j_per_m");
+    assert!(wr > 0.0, "{e}");
+    assert!(((w + wr - ke - ie) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
     // Nearly all of it is dissipated (plastic work), little stored elastically.
     assert!(f(&e, "dissipated_j_per_m") > 0.9 * ie, "{e}");
 
@@ -82,14 +99,15 @@ fn punch_work_balances_internal_and_kinetic_energy_in_ecap() {
 #[test]
 fn friction_heat_closes_the_balance_with_wall_friction() {
     let (e, _dir) = fe_can_audit(&[("numerics.wall_friction", "0.1")]);
-    let (w, ke, ie, q) = (
+    let (w, ke, ie, q, wr) = (
         f(&e, "external_work_j_per_m"),
         f(&e, "kinetic_j_per_m"),
         f(&e, "internal_j_per_m"),
         f(&e, "friction_heat_j_per_m"),
+        f(&e, "artificial_stress_work_j_per_m"),
     );
     assert!(q > 0.2 * w, "{e}");
-    assert!(((w - ke - ie - q) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
+    assert!(((w + wr - ke - ie - q) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
     assert!(f(&e, "max_imbalance").abs() < 0.05, "{e}");
     assert!((w - ke - ie) / w > 0.2, "{e}");
 }

@@ -101,12 +101,10 @@ fn run(eps: f64) -> Outcome {
 }
 
 /// With the artificial stress each ring stays one piece and rebounds (its mean velocity
-/// reverses, keeping at least half the impact speed: measured 0.78); without it both are torn
-/// into several pieces (measured 6–8 at 160–400 µs). The smallest same-body spacing is
-/// printed, not asserted, since the 0.5 dx GMS report is not reached: with ε = 0.5 surface
-/// particles in bending compression come to 0.38 dx while the rings are in contact and one
-/// pair at the former contact point to 0.10 dx as they fly apart; without it clumped pairs
-/// come to 0.02 dx.
+/// reverses, keeping at least half the impact speed) and no two particles of a ring come
+/// closer than 0.5 dx, GMS's report; without it both are torn into several pieces and
+/// clumped pairs come far closer. Measured (h = 1.2 dx, every 250 steps): with ε = 0.5 one
+/// piece, −0.76 v₀, closest pair 0.61 dx; without, up to 6 pieces, 0.013 dx.
 #[test]
 fn rubber_rings_rebound_whole_with_artificial_stress_and_tear_without() {
     let with = run(0.5);
@@ -131,7 +129,12 @@ fn rubber_rings_rebound_whole_with_artificial_stress_and_tear_without() {
         "without the artificial stress the rings were expected torn (GMS 2001), got {} pieces",
         without.most_pieces
     );
-    assert!(without.min_spacing < with.min_spacing);
+    assert!(
+        with.min_spacing >= 0.5,
+        "with the artificial stress two particles of a ring came to {:.3} dx",
+        with.min_spacing
+    );
+    assert!(without.min_spacing < 0.5, "{}", without.min_spacing);
 }
 
 /// fe_can at dx = 1 mm with `set`, run to its end; the summary.
@@ -210,21 +213,24 @@ fn fast_punch_stops_on_ke_ie_and_slow_punch_does_not() {
     assert!(k > 0.0 && k < 0.1, "KE/IE {k}");
 }
 
-/// The Courant number: above 1 refused at load; at 1.0 the integration creates energy and
-/// the run stops with a diagnostic naming a particle (measured: step 9,491, 2.20 ms, a can
+/// The Courant number: above 1 refused at load; at 0.8 and 1.0 the time integration makes
+/// energy and the run stops once the punch's ramp is over with the audit's `energy`
+/// diagnostic (measured at dx = 1 mm: 15.5 % and 140 % of the work created at 1.0 ms; before
+/// the check, C = 0.8 completed with 19 % created and C = 1.0 stopped at 2.2 ms with a can
 /// particle leaving the domain); at 0.5 it completes with no energy created beyond the
-/// audit's 5 % (measured +4.7 %, energy lost).
+/// audit's 5 % (measured +9.2 %, energy lost).
 #[test]
 fn courant_number_above_the_default_is_refused_stopped_or_stable() {
     let e = fe_can(&[("numerics.cfl", "2.0".into())]).unwrap_err();
     assert!(e.contains("numerics.cfl = 2"), "{e}");
-    let s = fe_can(&[("numerics.cfl", "1.0".into())]).unwrap();
-    let f = diagnostic(&s);
-    assert!(f["particle"].as_u64().is_some(), "{f}");
-    assert!(
-        ["x", "v", "rho", "tau", "dt"].contains(&f["quantity"].as_str().unwrap()),
-        "{f}"
-    );
+    for c in ["0.8", "1.0"] {
+        let s = fe_can(&[("numerics.cfl", c.into())]).unwrap();
+        let f = diagnostic(&s);
+        assert!(
+            ["x", "v", "rho", "tau", "dt", "energy"].contains(&f["quantity"].as_str().unwrap()),
+            "C = {c}: {f}"
+        );
+    }
     let s = fe_can(&[("numerics.cfl", "0.5".into())]).unwrap();
     assert_eq!(s["status"], "completed", "{}", s["failure"]);
     let m = s["energy"]["max_imbalance"].as_f64().unwrap();

@@ -5,13 +5,16 @@
 //! plus internal energy, KE + IE − E₀ (E₀ at the first sample).
 //!
 //! Internal energy integrates (18): the pressure work, the deviatoric work (stored elastic
-//! energy plus plastic dissipation) and the heat of the artificial viscosity. The part of
-//! it that is stored elastically is the series' `elastic_energy`; the rest is dissipated.
-//! The heat of Coulomb friction at walls and between bodies, which no particle's internal
-//! energy receives, is integrated beside it (Q = Σ_steps dt·[`FrictionHeat`], LS-DYNA's
-//! sliding-interface energy) and enters the balance W + E₀ = KE + IE + Q. What it leaves
-//! unaccounted, W + E₀ − KE − IE − Q, is what the penalty springs of contact hold, the heat of
-//! the debris damping, the wall guard's corrections and the time-integration error.
+//! energy plus plastic dissipation), each over a drift by the trapezoidal rule, and the heat
+//! of the artificial viscosity. The part of it that is stored elastically is the series'
+//! `elastic_energy`; the rest is dissipated. The heat of Coulomb friction at walls and
+//! between bodies, which no particle's internal energy receives, is integrated beside it
+//! (Q = Σ_steps dt·[`FrictionHeat`], LS-DYNA's sliding-interface energy), and so is the work
+//! the artificial stress does on the flow (W_R = Σ_steps dt·[`ArtificialStressWork`], a
+//! numerical source, as a finite-element code reports its hourglass energy): the balance is
+//! W + W_R + E₀ = KE + IE + Q. What it leaves unaccounted, W + W_R + E₀ − KE − IE − Q, is
+//! what the penalty springs of contact hold, the heat of the debris damping, the wall guard's
+//! corrections and the time-integration error.
 //!
 //! The imbalance at a sample is that remainder over E₀ + W (LS-DYNA's 1 − energy ratio;
 //! positive: energy lost). Its largest magnitude is taken over the samples where E₀ + W has
@@ -20,7 +23,7 @@
 
 use super::series::Sample;
 use super::summary::Named;
-use crate::resources::{Boundaries, FrictionHeat, SimClock};
+use crate::resources::{ArtificialStressWork, BlowUp, Bodies, Boundaries, FrictionHeat, SimClock};
 use bevy_ecs::world::World;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -43,7 +46,10 @@ pub struct EnergyAudit {
     /// Heat of friction so far, Q, J/m.
     #[serde(default)]
     friction: f64,
-    /// Per sample: (time, W, KE + IE + Q).
+    /// Work of the artificial stress on the flow so far, J/m.
+    #[serde(default)]
+    artificial: f64,
+    /// Per sample: (time, W, KE + IE + Q − W_R).
     samples: Vec<(f64, f64, f64)>,
     /// The last sample's energies: kinetic, internal, elastic.
     last: (f64, f64, f64),
@@ -68,8 +74,10 @@ pub struct EnergyReport {
     pub dissipated_j_per_m: f64,
     /// Heat of Coulomb friction at walls and between bodies, Q, J/m (not in IE).
     pub friction_heat_j_per_m: f64,
-    /// W + E₀ − KE − IE − Q at the end, J/m: contact springs, debris heat, wall guard,
-    /// integration error.
+    /// Work of the artificial stress on the flow, W_R, J/m (a numerical source).
+    pub artificial_stress_work_j_per_m: f64,
+    /// W + W_R + E₀ − KE − IE − Q at the end, J/m: contact springs, debris heat, wall
+    /// guard, integration error.
     pub unaccounted_j_per_m: f64,
     /// Unaccounted over E₀ + W at the end.
     pub imbalance: f64,
@@ -95,11 +103,13 @@ impl EnergyAudit {
     /// Adds the boundaries' work in the step just taken.
     #[inline]
     pub fn after_step(&mut self, world: &World) {
-        if let (Some(q), Some(c)) = (
-            world.get_resource::<FrictionHeat>(),
-            world.get_resource::<SimClock>(),
-        ) {
-            self.friction += (q.walls + q.bodies) * c.dt;
+        if let Some(c) = world.get_resource::<SimClock>() {
+            if let Some(q) = world.get_resource::<FrictionHeat>() {
+                self.friction += (q.walls + q.bodies) * c.dt;
+            }
+            if let Some(a) = world.get_resource::<ArtificialStressWork>() {
+                self.artificial += a.power * c.dt;
+            }
         }
         let b = &world.resource::<Boundaries>().0;
         for ((w, d), b) in self.work.iter_mut().zip(&mut self.displacement).zip(b) {
@@ -112,9 +122,60 @@ impl EnergyAudit {
     pub fn sample(&mut self, s: &Sample) {
         let e = s.kinetic_energy + s.internal_energy;
         self.initial.get_or_insert(e);
-        self.samples
-            .push((s.time, self.work.iter().sum(), e + self.friction));
+        self.samples.push((
+            s.time,
+            self.work.iter().sum(),
+            e + self.friction - self.artificial,
+        ));
         self.last = (s.kinetic_energy, s.internal_energy, s.elastic_energy);
+    }
+
+    /// The energy-creation stop: a sample at which KE + IE + Q exceed the work put in
+    /// (W + W_R + E₀) by more than `bound` (`run.max_energy_created`) times E₀ + W is a run
+    /// whose time integration makes energy (a Courant number near its limit, say): its
+    /// results are not the scene's. Checked from `from` s (the end of the punch's ramp,
+    /// where W is no longer near zero). The diagnostic names the body with the most internal
+    /// energy.
+    pub fn created_beyond(
+        &self,
+        s: &Sample,
+        bound: Option<f64>,
+        from: f64,
+        bodies: &Bodies,
+    ) -> Option<BlowUp> {
+        let bound = bound?;
+        let &(t, w, e) = self.samples.last()?;
+        let e0 = self.initial.unwrap_or(0.0);
+        let input = e0 + w;
+        if t <= from || input <= 0.0 {
+            return None;
+        }
+        let created = (e - e0 - w) / input;
+        if created <= bound {
+            return None;
+        }
+        let body = s
+            .bodies
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.internal_energy.total_cmp(&b.1.internal_energy))
+            .and_then(|(k, _)| bodies.0.get(k))
+            .map_or(String::new(), |b| b.name.clone());
+        Some(BlowUp {
+            step: s.step,
+            time: s.time,
+            particle: None,
+            body,
+            quantity: "energy".into(),
+            value: created,
+            message: format!(
+                "kinetic + internal energy and friction heat less the artificial stress's work, \
+                 {e:.4e} J/m, exceed the work put in, {input:.4e} J/m, by {:.1} % of it, above \
+                 run.max_energy_created = {bound}: the time integration is making energy; lower \
+                 numerics.cfl",
+                100.0 * created
+            ),
+        })
     }
 
     /// The report (`names`: the boundaries').
@@ -122,8 +183,8 @@ impl EnergyAudit {
         let e0 = self.initial.unwrap_or(0.0);
         let w: f64 = self.work.iter().sum();
         let (ke, ie, el) = self.last;
-        let q = self.friction;
-        let unaccounted = w + e0 - ke - ie - q;
+        let (q, a) = (self.friction, self.artificial);
+        let unaccounted = w + a + e0 - ke - ie - q;
         let ratio = |w: f64, e: f64| {
             let r = e0 + w;
             if r != 0.0 { (w + e0 - e) / r } else { 0.0 }
@@ -153,8 +214,9 @@ impl EnergyAudit {
             elastic_j_per_m: el,
             dissipated_j_per_m: ie - el,
             friction_heat_j_per_m: q,
+            artificial_stress_work_j_per_m: a,
             unaccounted_j_per_m: unaccounted,
-            imbalance: ratio(w, ke + ie + q),
+            imbalance: ratio(w, ke + ie + q - a),
             max_imbalance,
             max_imbalance_time_s,
             balanced: max_imbalance.abs() <= TOLERANCE,

@@ -462,6 +462,15 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
                     );
                 }
                 d.audit.sample(&sample);
+                if !finished && stop.is_none() {
+                    let ramp = sc.punch.as_ref().map_or(0.0, |p| p.ramp_time);
+                    stop = d.audit.created_beyond(
+                        &sample,
+                        sc.run.max_energy_created,
+                        ramp,
+                        sim.world.resource::<Bodies>(),
+                    );
+                }
                 sampler.sample(&row, &st);
                 out.push_sample(sim, &st, &row, start.elapsed().as_secs_f64())?;
                 d.cadence.sampled(t, sc.output.series_interval);

@@ -8,7 +8,7 @@
 //! - the punch-speed ladder on fe_can (`scenes/studies/punch_speed.ron`): 20 … 800 m/s with
 //!   the ramp scaled to the same 10 mm of stroke, then 1,600 m/s (refused at load), each
 //!   result against the 20 m/s run;
-//! - the Courant number above the default (fe_can at C = 0.5, 1.0, 2.0);
+//! - the Courant number above the default (fe_can at C = 0.5, 0.8, 1.0, 2.0);
 //! - Young's modulus scaled by 10⁻³ and 10³ (the elastic flyer against ρ c_L v₀, fe_can
 //!   soft);
 //! - a long stroke (fe_can, 48 of the die's 50 mm).
@@ -391,7 +391,7 @@ pub fn run_suite(o: &SuiteOptions) -> anyhow::Result<Vec<Outcome>> {
         &o.out.join("ladder_100_fixed_ramp"),
     )?);
     // The Courant number.
-    for c in ["0.5", "1.0", "2.0"] {
+    for c in ["0.5", "0.8", "1.0", "2.0"] {
         say(&format!("fe_can at C = {c}"));
         out.push(run_case(
             "cfl",

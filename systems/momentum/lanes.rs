@@ -16,16 +16,16 @@ pub(super) struct Row<'a, const ART: bool, const POW4: bool> {
     /// The row's stored pairs, with their kernel values.
     pub row: &'a [ActivePair],
     /// The block's sums, particle j's at `j - lo`.
-    pub buf: &'a mut [[f64; 3]],
+    pub buf: &'a mut [[f64; 4]],
     /// The block's first row.
     pub lo: usize,
     /// The pair loop's constants.
     pub c: PairConst,
 }
 
-impl<const ART: bool, const POW4: bool> Pairs<3> for Row<'_, ART, POW4> {
+impl<const ART: bool, const POW4: bool> Pairs<4> for Row<'_, ART, POW4> {
     #[inline(always)]
-    fn pairs<L: Lane>(&mut self, at: usize, sum: &mut [L::Sum; 3]) {
+    fn pairs<L: Lane>(&mut self, at: usize, sum: &mut [L::Sum; 4]) {
         let e = &self.row[at..at + L::N];
         let j = L::per(|l| e[l].j as usize);
         let dj = RecLanes::<L>::gather(L::per(|l| &self.pd[j[l]]), ART);
