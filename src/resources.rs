@@ -163,6 +163,20 @@ pub struct FrictionHeat {
     pub bodies: f64,
 }
 
+/// The power the contacts' normal forces take from the material in the step just computed,
+/// W/m: −Σ F_n·v_rel over the penalty contacts (the springs store it, the debris dashpots
+/// dissipate it). With [`FrictionHeat`] it is LS-DYNA's sliding-interface energy; the energy
+/// audit integrates it ([`crate::run::energy`]).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct ContactWork {
+    /// Wall and punch contacts.
+    pub walls: f64,
+    /// Contacts between bodies.
+    pub bodies: f64,
+    /// The repulsion of invalid particles (springs and dashpots).
+    pub debris: f64,
+}
+
 /// The power of the artificial stress on the material in the step just computed, W/m:
 /// Σᵢ mᵢ `Energy::de_art`. A numerical force, like the hourglass control of a finite-element
 /// code, it does work on the flow; the energy audit integrates it beside the boundaries'

@@ -274,6 +274,7 @@ fn insert_resources(world: &mut World, ls: &LoadedScene, time_scale: f64, l: Lay
     world.insert_resource(SimError::default());
     world.init_resource::<crate::resources::FrictionHeat>();
     world.init_resource::<crate::resources::ArtificialStressWork>();
+    world.init_resource::<crate::resources::ContactWork>();
     world.init_resource::<crate::systems::momentum::MomentumRecords>();
     world.init_resource::<crate::systems::damage::DamageLog>();
     world.init_resource::<crate::systems::damage_state::DamageState>();

@@ -293,11 +293,7 @@ pub fn momentum(
         e.de_art = 0.5 * t[3];
     });
     art_work.power = match cfg.art_eps > 0.0 {
-        true => en
-            .par_iter()
-            .zip(part.par_iter())
-            .map(|(e, p)| p.mass * e.de_art)
-            .sum(),
+        true => crate::systems::ordered_sum(n, |i| part[i].mass * en[i].de_art),
         false => 0.0,
     };
 }

@@ -57,7 +57,7 @@
 
 use crate::components::{Acceleration, Damage, Kinematics, Material, Particle};
 use crate::particle_table;
-use crate::resources::{NeighborList, SimConfig};
+use crate::resources::{ContactWork, NeighborList, SimConfig};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -87,10 +87,12 @@ pub fn repulsion(
     )>,
     cfg: Res<SimConfig>,
     nl: Res<NeighborList>,
+    mut work: ResMut<ContactWork>,
 ) {
     let Some((kin, part, mat, dmg, mut acc)) = particle_table!(q) else {
         return;
     };
+    work.debris = 0.0;
     if dmg.iter().all(|d| d.valid) {
         return;
     }
@@ -134,9 +136,9 @@ pub fn repulsion(
     // Each particle gathers its own acceleration: the push on a valid particle; on an
     // invalid one the reactions of the valid particles it pushes (aⱼ −= (mᵢ/mⱼ) fᵢⱼ, the
     // same fᵢⱼ bit for bit) and the debris–debris force with the reduced mass.
-    acc.par_iter_mut().enumerate().for_each(|(i, out)| {
+    let push = |i: usize| -> DVec2 {
         if !nl.near_debris[i] || part[i].fixed {
-            return;
+            return DVec2::ZERO;
         }
         let row = nl.debris(i);
         let (xi, vi) = (kin[i].x, kin[i].v);
@@ -181,6 +183,25 @@ pub fn repulsion(
                 }
             }
         }
-        out.a += a;
-    });
+        a
+    };
+    // The power the contacts take from the material, −Σ mᵢ aᵢ·vᵢ over their accelerations
+    // (the pair forces' work on the pairs' relative motion), per fixed chunk of rows and the
+    // chunks in order (the same bits on any number of threads).
+    const CHUNK: usize = 512;
+    let parts: Vec<f64> = acc
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(c, rows)| {
+            let mut taken = 0.0;
+            for (k, out) in rows.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                let a = push(i);
+                out.a += a;
+                taken -= part[i].mass * a.dot(kin[i].v);
+            }
+            taken
+        })
+        .collect();
+    work.debris = parts.into_iter().sum();
 }

@@ -43,7 +43,7 @@
 use crate::components::{Acceleration, Damage, Kinematics, Material, Particle};
 use crate::particle_table;
 use crate::resources::{
-    Boundaries, BoundarySnapshot, FrictionHeat, NeighborList, SimClock, SimConfig,
+    Boundaries, BoundarySnapshot, ContactWork, FrictionHeat, NeighborList, SimClock, SimConfig,
 };
 use bevy_ecs::prelude::*;
 use glam::DVec2;
@@ -73,6 +73,7 @@ pub fn coulomb_friction(n: DVec2, normal: f64, vrel: DVec2, mu: f64, stick: f64)
 }
 
 /// Adds the wall and punch penalty accelerations; records the reaction per boundary.
+#[expect(clippy::too_many_arguments, reason = "a system's parameters")]
 pub fn wall_contact(
     mut q: Query<(
         &Kinematics,
@@ -87,6 +88,7 @@ pub fn wall_contact(
     clock: Res<SimClock>,
     mut bounds: ResMut<Boundaries>,
     mut heat: ResMut<FrictionHeat>,
+    mut work: ResMut<ContactWork>,
 ) {
     let Some((kin, part, mat, _dmg, mut acc)) = particle_table!(q) else {
         return;
@@ -100,12 +102,13 @@ pub fn wall_contact(
         half_inv_dt: if clock.dt > 0.0 { 0.5 / clock.dt } else { 0.0 },
     };
     let nb = bounds.0.len();
-    let (forces, q) = if law.mu > 0.0 {
+    let (forces, q, w) = if law.mu > 0.0 {
         contacts::<true>(kin, part, mat, acc, &nl, &snap, &law, nb)
     } else {
         contacts::<false>(kin, part, mat, acc, &nl, &snap, &law, nb)
     };
     heat.walls = q;
+    work.walls = w;
     for (info, f) in bounds.0.iter_mut().zip(forces) {
         info.force = f;
     }
@@ -128,7 +131,8 @@ struct Law {
 }
 
 /// Adds the contact accelerations (with `FRICTION`, the tangential ones too) and returns the
-/// reaction on each of the `nb` boundaries and the friction's heat, W/m.
+/// reaction on each of the `nb` boundaries, the friction's heat and the power the normal
+/// forces take from the material, −Σ mᵢ a_n·(vᵢ − v_b), W/m.
 #[expect(clippy::too_many_arguments, reason = "the particle table's columns")]
 fn contacts<const FRICTION: bool>(
     kin: &[Kinematics],
@@ -139,20 +143,20 @@ fn contacts<const FRICTION: bool>(
     snap: &BoundarySnapshot,
     law: &Law,
     nb: usize,
-) -> (Vec<DVec2>, f64) {
+) -> (Vec<DVec2>, f64, f64) {
     let (r0, inv_dx, k_pen) = (law.r0, law.inv_dx, law.k_pen);
     // Reactions summed per fixed chunk of rows and the chunks in order, so that the reported
     // force has the same bits on any number of threads and in every run (a rayon fold
     // splits where the scheduler does).
     const CHUNK: usize = 512;
-    let partial: Vec<(Vec<DVec2>, f64)> = acc
+    let partial: Vec<(Vec<DVec2>, f64, f64)> = acc
         .par_chunks_mut(CHUNK)
         .enumerate()
         .map(|(c, rows)| {
             let mut f = vec![DVec2::ZERO; nb];
-            let mut heat = 0.0;
+            let (mut heat, mut taken) = (0.0, 0.0);
             if nl.bcount.is_empty() || nl.near_wall.len() != nl.bcount.len() {
-                return (f, heat);
+                return (f, heat, taken);
             }
             for (k, out) in rows.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
@@ -188,8 +192,9 @@ fn contacts<const FRICTION: bool>(
                     }
                     let an = dcoef * linear_penalty(d, r0) * wt;
                     let mut a = an * n;
+                    let vrel = vi - snap.v[b];
+                    taken -= part[i].mass * a.dot(vrel);
                     if FRICTION {
-                        let vrel = vi - snap.v[b];
                         let af = coulomb_friction(n, an, vrel, law.mu, wt * law.half_inv_dt);
                         a -= af;
                         heat += part[i].mass * af.dot(vrel);
@@ -198,18 +203,19 @@ fn contacts<const FRICTION: bool>(
                     f[snap.boundary[b] as usize] -= part[i].mass * a;
                 }
             }
-            (f, heat)
+            (f, heat, taken)
         })
         .collect();
     let mut forces = vec![DVec2::ZERO; nb];
-    let mut heat = 0.0;
-    for (p, q) in partial {
+    let (mut heat, mut taken) = (0.0, 0.0);
+    for (p, q, w) in partial {
         for (x, y) in forces.iter_mut().zip(p) {
             *x += y;
         }
         heat += q;
+        taken += w;
     }
-    (forces, heat)
+    (forces, heat, taken)
 }
 
 #[cfg(test)]

@@ -76,7 +76,10 @@ fn punch_work_balances_internal_and_kinetic_energy_in_ecap() {
     // The artificial stress (ε = 0.3) does work on the flow, which ends as plastic work in IE.
     let wr = f(&e, "artificial_stress_work_j_per_m");
     assert!(wr > 0.0, "{e}");
-    assert!(((w + wr - ke - ie) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
+    // The penalty springs of die and punch hold some of the work.
+    let ec = f(&e, "contact_energy_j_per_m");
+    assert!(ec > 0.0, "{e}");
+    assert!(((w + wr - ke - ie - ec) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
     // Nearly all of it is dissipated (plastic work), little stored elastically.
     assert!(f(&e, "dissipated_j_per_m") > 0.9 * ie, "{e}");
 
@@ -99,15 +102,45 @@ fn punch_work_balances_internal_and_kinetic_energy_in_ecap() {
 #[test]
 fn friction_heat_closes_the_balance_with_wall_friction() {
     let (e, _dir) = fe_can_audit(&[("numerics.wall_friction", "0.1")]);
-    let (w, ke, ie, q, wr) = (
+    let (w, ke, ie, q, wr, ec) = (
         f(&e, "external_work_j_per_m"),
         f(&e, "kinetic_j_per_m"),
         f(&e, "internal_j_per_m"),
         f(&e, "friction_heat_j_per_m"),
         f(&e, "artificial_stress_work_j_per_m"),
+        f(&e, "contact_energy_j_per_m"),
     );
     assert!(q > 0.2 * w, "{e}");
-    assert!(((w + wr - ke - ie - q) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
+    assert!(((w + wr - ke - ie - q - ec) - f(&e, "unaccounted_j_per_m")).abs() <= 1e-9 * w);
     assert!(f(&e, "max_imbalance").abs() < 0.05, "{e}");
     assert!((w - ke - ie) / w > 0.2, "{e}");
+}
+
+/// Where many particles fail, the debris contacts hold and dissipate a part of the work that
+/// no particle's internal energy receives: fe_can at dx = 1 mm over the whole stroke (309
+/// failed particles) balances within 5 % with the contact energy (measured −3.9 %) and would
+/// miss by more than 5 % without it (+10.0 %).
+#[test]
+fn contact_energy_closes_the_balance_of_a_cracking_billet() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = RunOptions {
+        out: Some(dir.path().to_path_buf()),
+        ..Default::default()
+    };
+    let set = [
+        ("numerics.dx", "0.001"),
+        ("output.maps", "[]"),
+        ("output.curves", "false"),
+    ];
+    let (e, _) = audit("fe_can.ron", &set, &opts);
+    let (w, ke, ie, wr, ec) = (
+        f(&e, "external_work_j_per_m"),
+        f(&e, "kinetic_j_per_m"),
+        f(&e, "internal_j_per_m"),
+        f(&e, "artificial_stress_work_j_per_m"),
+        f(&e, "contact_energy_j_per_m"),
+    );
+    assert!(f(&e, "max_imbalance").abs() < 0.05, "{e}");
+    assert!((w + wr - ke - ie) / w > 0.05, "{e}");
+    assert!(ec > 0.05 * w, "{e}");
 }

@@ -11,10 +11,12 @@
 //! between bodies, which no particle's internal energy receives, is integrated beside it
 //! (Q = Σ_steps dt·[`FrictionHeat`], LS-DYNA's sliding-interface energy), and so is the work
 //! the artificial stress does on the flow (W_R = Σ_steps dt·[`ArtificialStressWork`], a
-//! numerical source, as a finite-element code reports its hourglass energy): the balance is
-//! W + W_R + E₀ = KE + IE + Q. What it leaves unaccounted, W + W_R + E₀ − KE − IE − Q, is
-//! what the penalty springs of contact hold, the heat of the debris damping, the wall guard's
-//! corrections and the time-integration error.
+//! numerical source, as a finite-element code reports its hourglass energy), and so is the
+//! energy the contacts' normal forces take from the material (E_c = Σ_steps dt·[`ContactWork`]:
+//! what the penalty springs hold and the debris dashpots dissipate; with Q, LS-DYNA's
+//! sliding-interface energy): the balance is W + W_R + E₀ = KE + IE + Q + E_c. What it leaves
+//! unaccounted is the wall guard's corrections, the energy of particles since they failed
+//! and the time-integration error.
 //!
 //! The imbalance at a sample is that remainder over E₀ + W (LS-DYNA's 1 − energy ratio;
 //! positive: energy lost). Its largest magnitude is taken over the samples where E₀ + W has
@@ -23,7 +25,9 @@
 
 use super::series::Sample;
 use super::summary::Named;
-use crate::resources::{ArtificialStressWork, BlowUp, Bodies, Boundaries, FrictionHeat, SimClock};
+use crate::resources::{
+    ArtificialStressWork, BlowUp, Bodies, Boundaries, ContactWork, FrictionHeat, SimClock,
+};
 use bevy_ecs::world::World;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -49,7 +53,10 @@ pub struct EnergyAudit {
     /// Work of the artificial stress on the flow so far, J/m.
     #[serde(default)]
     artificial: f64,
-    /// Per sample: (time, W, KE + IE + Q − W_R).
+    /// Energy the contacts' normal forces took from the material so far, J/m.
+    #[serde(default)]
+    contact: f64,
+    /// Per sample: (time, W, KE + IE + Q + E_c − W_R).
     samples: Vec<(f64, f64, f64)>,
     /// The last sample's energies: kinetic, internal, elastic.
     last: (f64, f64, f64),
@@ -76,8 +83,11 @@ pub struct EnergyReport {
     pub friction_heat_j_per_m: f64,
     /// Work of the artificial stress on the flow, W_R, J/m (a numerical source).
     pub artificial_stress_work_j_per_m: f64,
-    /// W + W_R + E₀ − KE − IE − Q at the end, J/m: contact springs, debris heat, wall
-    /// guard, integration error.
+    /// Energy the contacts' normal forces took from the material, E_c, J/m: what the
+    /// penalty springs hold and the debris dashpots dissipated.
+    pub contact_energy_j_per_m: f64,
+    /// W + W_R + E₀ − KE − IE − Q − E_c at the end, J/m: the wall guard's corrections, the
+    /// energy of particles since they failed, the integration error.
     pub unaccounted_j_per_m: f64,
     /// Unaccounted over E₀ + W at the end.
     pub imbalance: f64,
@@ -110,6 +120,9 @@ impl EnergyAudit {
             if let Some(a) = world.get_resource::<ArtificialStressWork>() {
                 self.artificial += a.power * c.dt;
             }
+            if let Some(w) = world.get_resource::<ContactWork>() {
+                self.contact += (w.walls + w.bodies + w.debris) * c.dt;
+            }
         }
         let b = &world.resource::<Boundaries>().0;
         for ((w, d), b) in self.work.iter_mut().zip(&mut self.displacement).zip(b) {
@@ -125,7 +138,7 @@ impl EnergyAudit {
         self.samples.push((
             s.time,
             self.work.iter().sum(),
-            e + self.friction - self.artificial,
+            e + self.friction + self.contact - self.artificial,
         ));
         self.last = (s.kinetic_energy, s.internal_energy, s.elastic_energy);
     }
@@ -169,8 +182,8 @@ impl EnergyAudit {
             quantity: "energy".into(),
             value: created,
             message: format!(
-                "kinetic + internal energy and friction heat less the artificial stress's work, \
-                 {e:.4e} J/m, exceed the work put in, {input:.4e} J/m, by {:.1} % of it, above \
+                "kinetic + internal energy, friction heat and contact energy less the artificial \
+                 stress's work, {e:.4e} J/m, exceed the work put in, {input:.4e} J/m, by {:.1} % of it, above \
                  run.max_energy_created = {bound}: the time integration is making energy; lower \
                  numerics.cfl",
                 100.0 * created
@@ -183,8 +196,8 @@ impl EnergyAudit {
         let e0 = self.initial.unwrap_or(0.0);
         let w: f64 = self.work.iter().sum();
         let (ke, ie, el) = self.last;
-        let (q, a) = (self.friction, self.artificial);
-        let unaccounted = w + a + e0 - ke - ie - q;
+        let (q, a, c) = (self.friction, self.artificial, self.contact);
+        let unaccounted = w + a + e0 - ke - ie - q - c;
         let ratio = |w: f64, e: f64| {
             let r = e0 + w;
             if r != 0.0 { (w + e0 - e) / r } else { 0.0 }
@@ -215,8 +228,9 @@ impl EnergyAudit {
             dissipated_j_per_m: ie - el,
             friction_heat_j_per_m: q,
             artificial_stress_work_j_per_m: a,
+            contact_energy_j_per_m: c,
             unaccounted_j_per_m: unaccounted,
-            imbalance: ratio(w, ke + ie + q - a),
+            imbalance: ratio(w, ke + ie + q + c - a),
             max_imbalance,
             max_imbalance_time_s,
             balanced: max_imbalance.abs() <= TOLERANCE,
