@@ -163,18 +163,35 @@ pub struct FrictionHeat {
     pub bodies: f64,
 }
 
-/// The power the contacts' normal forces take from the material in the step just computed,
-/// W/m: −Σ F_n·v_rel over the penalty contacts (the springs store it, the debris dashpots
-/// dissipate it). With [`FrictionHeat`] it is LS-DYNA's sliding-interface energy; the energy
-/// audit integrates it ([`crate::run::energy`]).
-#[derive(Resource, Clone, Copy, Debug, Default)]
+/// The work the contacts' normal forces take from the material (the penalty springs of
+/// walls, punch and bodies store it, the repulsion of failed particles and its dashpots store
+/// and dissipate it). With [`FrictionHeat`] it is LS-DYNA's sliding-interface energy; the
+/// energy audit integrates it ([`crate::run::energy`]).
+///
+/// The contact systems add each row's normal contact acceleration to `accel` and the power
+/// of the wall and punch forces on the boundaries' motion to `boundary_power`; the kick
+/// ([`crate::systems::integrate`]) then books the step's power with the kick's mean velocity
+/// v̄ = (v^{n−½} + v^{n+½})/2, −Σ mᵢ a_c,ᵢ·v̄ᵢ + `boundary_power`, which is exactly the
+/// contacts' share of the kick's change of kinetic energy, and clears the two.
+#[derive(Resource, Clone, Debug, Default)]
 pub struct ContactWork {
-    /// Wall and punch contacts.
-    pub walls: f64,
-    /// Contacts between bodies.
-    pub bodies: f64,
-    /// The repulsion of invalid particles (springs and dashpots).
-    pub debris: f64,
+    /// Per row, the normal contact acceleration of this step, m/s².
+    pub accel: Vec<DVec2>,
+    /// Σ mᵢ a_n·v_b over the wall and punch contacts of this step, W/m.
+    pub boundary_power: f64,
+    /// The power the contacts took from the material in the step just taken, W/m.
+    pub power: f64,
+}
+
+impl ContactWork {
+    /// `accel` sized for `n` rows (zero when it was not).
+    pub fn rows(&mut self, n: usize) -> &mut [DVec2] {
+        if self.accel.len() != n {
+            self.accel.clear();
+            self.accel.resize(n, DVec2::ZERO);
+        }
+        &mut self.accel
+    }
 }
 
 /// The power of the artificial stress on the material in the step just computed, W/m:

@@ -176,7 +176,7 @@ pub fn body_contact(
     let Some((kin, part, mat, den, dmg, mut acc)) = particle_table!(q) else {
         return;
     };
-    (heat.bodies, work.bodies) = (0.0, 0.0);
+    heat.bodies = 0.0;
     if nl.ccount.len() != kin.len() {
         return;
     }
@@ -244,8 +244,8 @@ pub fn body_contact(
         .map(|&i| {
             let i = i as usize;
             let (xi, mi, ci, ni) = (kin[i].x, part[i].mass, mat[i].cl, normals[i]);
-            let mut f = DVec2::ZERO;
-            let (mut q, mut w) = (0.0, 0.0);
+            let (mut f, mut fsum) = (DVec2::ZERO, DVec2::ZERO);
+            let mut q = 0.0;
             for &j in nl.cross(i) {
                 let j = j as usize;
                 if !dmg[j].valid {
@@ -260,27 +260,26 @@ pub fn body_contact(
                 let red = mi * mj / (mi + mj);
                 let fnorm = red * (k * c * c) * e;
                 f += fnorm;
-                let vrel = kin[i].v - kin[j].v;
-                // Each pair is visited from both sides: half from each.
-                w -= 0.5 * fnorm.dot(vrel);
+                fsum += fnorm;
                 if mu > 0.0 {
+                    let vrel = kin[i].v - kin[j].v;
                     let ff = friction(fnorm, vrel, mu, red * stick);
                     f -= ff;
                     // Each pair is visited from both sides: half its heat from each.
                     q += 0.5 * ff.dot(vrel);
                 }
             }
-            (f / mi, q, w)
+            (f / mi, q, fsum / mi)
         })
         .collect_into_vec(forces);
-    let (mut total, mut taken) = (0.0, 0.0);
-    for (&i, (f, q, w)) in rows.iter().zip(forces.iter()) {
+    let ca = work.rows(kin.len());
+    let mut total = 0.0;
+    for (&i, (f, q, an)) in rows.iter().zip(forces.iter()) {
         acc[i as usize].a += *f;
+        ca[i as usize] += *an;
         total += q;
-        taken += w;
     }
     heat.bodies = total;
-    work.bodies = taken;
 }
 
 /// The body-contact system's buffers, kept across steps (no allocation per step).
@@ -292,9 +291,9 @@ pub struct ContactScratch {
     found: Vec<(DVec2, bool)>,
     /// The rows with a candidate within r₀.
     close_rows: Vec<u32>,
-    /// The contact acceleration of each close row and its shares of the friction heat and
-    /// of the power the normal forces take, W/m.
-    forces: Vec<(DVec2, f64, f64)>,
+    /// The contact acceleration of each close row, its share of the friction heat (W/m) and
+    /// its normal part.
+    forces: Vec<(DVec2, f64, DVec2)>,
 }
 
 #[cfg(test)]

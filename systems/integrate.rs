@@ -13,7 +13,7 @@
 
 use crate::components::{Acceleration, Damage, Energy, Kinematics, Particle};
 use crate::particle_table;
-use crate::resources::SimClock;
+use crate::resources::{ContactWork, SimClock};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -28,6 +28,7 @@ pub fn integrate(
         &mut Energy,
     )>,
     mut clock: ResMut<SimClock>,
+    mut contact: Option<ResMut<ContactWork>>,
 ) {
     let dt = clock.dt;
     if let Some((part, acc, dmg, mut kin, mut en)) = particle_table!(q) {
@@ -47,6 +48,22 @@ pub fn integrate(
                     e.e += e.de * dt;
                 }
             });
+        // The contacts' share of this kick's change of kinetic energy, with the kick's mean
+        // velocity v̄ = v^{n+½} − ½a dt (see [`ContactWork`]).
+        if let Some(w) = contact.as_deref_mut() {
+            let n = kin.len();
+            w.power = if w.accel.len() == n {
+                let ca = &w.accel;
+                let moved = crate::systems::ordered_sum(n, |i| {
+                    part[i].mass * ca[i].dot(kin[i].v - 0.5 * dt * acc[i].a)
+                });
+                w.boundary_power - moved
+            } else {
+                0.0
+            };
+            w.accel.fill(DVec2::ZERO);
+            w.boundary_power = 0.0;
+        }
     }
     clock.t += dt;
     clock.step += 1;

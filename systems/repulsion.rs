@@ -92,7 +92,6 @@ pub fn repulsion(
     let Some((kin, part, mat, dmg, mut acc)) = particle_table!(q) else {
         return;
     };
-    work.debris = 0.0;
     if dmg.iter().all(|d| d.valid) {
         return;
     }
@@ -185,23 +184,15 @@ pub fn repulsion(
         }
         a
     };
-    // The power the contacts take from the material, −Σ mᵢ aᵢ·vᵢ over their accelerations
-    // (the pair forces' work on the pairs' relative motion), per fixed chunk of rows and the
-    // chunks in order (the same bits on any number of threads).
-    const CHUNK: usize = 512;
-    let parts: Vec<f64> = acc
-        .par_chunks_mut(CHUNK)
+    // Each row's push also into the contacts' acceleration, whose work the kick books
+    // ([`ContactWork`]).
+    let ca = work.rows(kin.len());
+    acc.par_iter_mut()
+        .zip(ca.par_iter_mut())
         .enumerate()
-        .map(|(c, rows)| {
-            let mut taken = 0.0;
-            for (k, out) in rows.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let a = push(i);
-                out.a += a;
-                taken -= part[i].mass * a.dot(kin[i].v);
-            }
-            taken
-        })
-        .collect();
-    work.debris = parts.into_iter().sum();
+        .for_each(|(i, (out, ca))| {
+            let a = push(i);
+            out.a += a;
+            *ca += a;
+        });
 }

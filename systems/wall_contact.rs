@@ -102,13 +102,14 @@ pub fn wall_contact(
         half_inv_dt: if clock.dt > 0.0 { 0.5 / clock.dt } else { 0.0 },
     };
     let nb = bounds.0.len();
+    let ca = work.rows(kin.len());
     let (forces, q, w) = if law.mu > 0.0 {
-        contacts::<true>(kin, part, mat, acc, &nl, &snap, &law, nb)
+        contacts::<true>(kin, part, mat, acc, ca, &nl, &snap, &law, nb)
     } else {
-        contacts::<false>(kin, part, mat, acc, &nl, &snap, &law, nb)
+        contacts::<false>(kin, part, mat, acc, ca, &nl, &snap, &law, nb)
     };
     heat.walls = q;
-    work.walls = w;
+    work.boundary_power += w;
     for (info, f) in bounds.0.iter_mut().zip(forces) {
         info.force = f;
     }
@@ -131,14 +132,15 @@ struct Law {
 }
 
 /// Adds the contact accelerations (with `FRICTION`, the tangential ones too) and returns the
-/// reaction on each of the `nb` boundaries, the friction's heat and the power the normal
-/// forces take from the material, −Σ mᵢ a_n·(vᵢ − v_b), W/m.
+/// reaction on each of the `nb` boundaries, the friction's heat and the normal forces' power
+/// on the boundaries' motion, Σ mᵢ a_n·v_b, W/m; each row's normal acceleration into `ca`.
 #[expect(clippy::too_many_arguments, reason = "the particle table's columns")]
 fn contacts<const FRICTION: bool>(
     kin: &[Kinematics],
     part: &[Particle],
     mat: &[Material],
     acc: &mut [Acceleration],
+    ca: &mut [DVec2],
     nl: &NeighborList,
     snap: &BoundarySnapshot,
     law: &Law,
@@ -151,14 +153,15 @@ fn contacts<const FRICTION: bool>(
     const CHUNK: usize = 512;
     let partial: Vec<(Vec<DVec2>, f64, f64)> = acc
         .par_chunks_mut(CHUNK)
+        .zip(ca.par_chunks_mut(CHUNK))
         .enumerate()
-        .map(|(c, rows)| {
+        .map(|(c, (rows, ca))| {
             let mut f = vec![DVec2::ZERO; nb];
-            let (mut heat, mut taken) = (0.0, 0.0);
+            let (mut heat, mut moving) = (0.0, 0.0);
             if nl.bcount.is_empty() || nl.near_wall.len() != nl.bcount.len() {
-                return (f, heat, taken);
+                return (f, heat, moving);
             }
-            for (k, out) in rows.iter_mut().enumerate() {
+            for (k, (out, ca)) in rows.iter_mut().zip(ca.iter_mut()).enumerate() {
                 let i = c * CHUNK + k;
                 // Only the rows with a boundary particle within the laws' reach plus the
                 // skin at the build can feel one (the build's skin bound); the others add
@@ -192,9 +195,10 @@ fn contacts<const FRICTION: bool>(
                     }
                     let an = dcoef * linear_penalty(d, r0) * wt;
                     let mut a = an * n;
-                    let vrel = vi - snap.v[b];
-                    taken -= part[i].mass * a.dot(vrel);
+                    *ca += a;
+                    moving += part[i].mass * a.dot(snap.v[b]);
                     if FRICTION {
+                        let vrel = vi - snap.v[b];
                         let af = coulomb_friction(n, an, vrel, law.mu, wt * law.half_inv_dt);
                         a -= af;
                         heat += part[i].mass * af.dot(vrel);
@@ -203,19 +207,19 @@ fn contacts<const FRICTION: bool>(
                     f[snap.boundary[b] as usize] -= part[i].mass * a;
                 }
             }
-            (f, heat, taken)
+            (f, heat, moving)
         })
         .collect();
     let mut forces = vec![DVec2::ZERO; nb];
-    let (mut heat, mut taken) = (0.0, 0.0);
+    let (mut heat, mut moving) = (0.0, 0.0);
     for (p, q, w) in partial {
         for (x, y) in forces.iter_mut().zip(p) {
             *x += y;
         }
         heat += q;
-        taken += w;
+        moving += w;
     }
-    (forces, heat, taken)
+    (forces, heat, moving)
 }
 
 #[cfg(test)]

@@ -25,8 +25,7 @@ fn flyer_conserves_energy_through_impact() {
     flyer_checks(&e);
     // At twice the shipped Courant number the internal energy booked with the end-of-step
     // stress alone created 7.1 % of the energy (½ΔσΔε more in every step, loading or
-    // unloading); the trapezoidal rule keeps it within the 5 % (measured +0.9 %, at most 3.5 %
-    // on the way).
+    // unloading); the trapezoidal rule keeps it within the 5 % (measured −1.2 %).
     let (e, _) = audit(
         "verification/flyer.ron",
         &[("numerics.cfl", "0.5")],
@@ -118,7 +117,7 @@ fn friction_heat_closes_the_balance_with_wall_friction() {
 
 /// Where many particles fail, the debris contacts hold and dissipate a part of the work that
 /// no particle's internal energy receives: fe_can at dx = 1 mm over the whole stroke (309
-/// failed particles) balances within 5 % with the contact energy (measured −3.9 %) and would
+/// failed particles) balances within 5 % with the contact energy (measured +0.02 %) and would
 /// miss by more than 5 % without it (+10.0 %).
 #[test]
 fn contact_energy_closes_the_balance_of_a_cracking_billet() {

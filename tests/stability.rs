@@ -215,10 +215,10 @@ fn fast_punch_stops_on_ke_ie_and_slow_punch_does_not() {
 
 /// The Courant number: above 1 refused at load; at 0.8 and 1.0 the time integration makes
 /// energy and the run stops once the punch's ramp is over with the audit's `energy`
-/// diagnostic (measured at dx = 1 mm: 15.5 % and 140 % of the work created at 1.0 ms; before
-/// the check, C = 0.8 completed with 19 % created and C = 1.0 stopped at 2.2 ms with a can
-/// particle leaving the domain); at 0.5 it completes with no energy created beyond the
-/// audit's 5 % (measured +9.2 %, energy lost).
+/// diagnostic (measured at dx = 1 mm: C = 0.8 at 1.45 ms, C = 1.0 at 1.0 ms with 43 % of the
+/// work created; before the check, C = 0.8 completed with 19 % created and C = 1.0 stopped at
+/// 2.2 ms with a can particle leaving the domain); at 0.5 it completes with no energy created
+/// beyond the audit's 5 % (measured −0.5 %).
 #[test]
 fn courant_number_above_the_default_is_refused_stopped_or_stable() {
     let e = fe_can(&[("numerics.cfl", "2.0".into())]).unwrap_err();

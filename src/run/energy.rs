@@ -121,7 +121,7 @@ impl EnergyAudit {
                 self.artificial += a.power * c.dt;
             }
             if let Some(w) = world.get_resource::<ContactWork>() {
-                self.contact += (w.walls + w.bodies + w.debris) * c.dt;
+                self.contact += w.power * c.dt;
             }
         }
         let b = &world.resource::<Boundaries>().0;
