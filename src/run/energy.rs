@@ -167,28 +167,20 @@ impl EnergyAudit {
         if created <= bound {
             return None;
         }
-        let body = s
-            .bodies
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.internal_energy.total_cmp(&b.1.internal_energy))
-            .and_then(|(k, _)| bodies.0.get(k))
-            .map_or(String::new(), |b| b.name.clone());
-        Some(BlowUp {
-            step: s.step,
-            time: s.time,
-            particle: None,
-            body,
-            quantity: "energy".into(),
-            value: created,
-            message: format!(
+        Some(super::watch::run_stop(
+            s,
+            bodies,
+            |b| b.internal_energy,
+            "energy",
+            created,
+            format!(
                 "kinetic + internal energy, friction heat and contact energy less the artificial \
-                 stress's work, {e:.4e} J/m, exceed the work put in, {input:.4e} J/m, by {:.1} % of it, above \
-                 run.max_energy_created = {bound}: the time integration is making energy; lower \
-                 numerics.cfl",
+                 stress's work, {e:.4e} J/m, exceed the work put in, {input:.4e} J/m, by {:.1} % \
+                 of it, above run.max_energy_created = {bound}: the time integration is making \
+                 energy; lower numerics.cfl",
                 100.0 * created
             ),
-        })
+        ))
     }
 
     /// The report (`names`: the boundaries').

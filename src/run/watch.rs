@@ -2,7 +2,7 @@
 //! (KE/IE after the punch's ramp), the peak punch force, and the particles ever found behind
 //! a die wall (the wall-crossing scan).
 
-use super::series::Sample;
+use super::series::{BodySample, Sample};
 use crate::resources::{BlowUp, Bodies, Boundaries};
 use crate::setup::Die;
 use crate::state::State;
@@ -72,27 +72,47 @@ impl Watch {
         if self.punch.is_none() || s.time <= self.ramp || ie <= 0.0 || ke / ie <= bound {
             return None;
         }
-        let body = s
-            .bodies
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.kinetic_energy.total_cmp(&b.1.kinetic_energy))
-            .and_then(|(k, _)| bodies.0.get(k))
-            .map_or(String::new(), |b| b.name.clone());
-        Some(BlowUp {
-            step: s.step,
-            time: s.time,
-            particle: None,
-            body,
-            quantity: "ke_ie".into(),
-            value: ke / ie,
-            message: format!(
+        Some(run_stop(
+            s,
+            bodies,
+            |b| b.kinetic_energy,
+            "ke_ie",
+            ke / ie,
+            format!(
                 "kinetic energy {ke:.4e} J/m is {:.3} of the internal energy {ie:.4e} J/m after the \
                  punch's ramp, above run.max_ke_ie_ratio = {bound}: the run is no longer \
                  quasi-static (docs/physics.md §3); lower punch.simulated_speed",
                 ke / ie
             ),
-        })
+        ))
+    }
+}
+
+/// A stop on a quantity of the whole run rather than of a particle: the sample's step and
+/// time, no particle, and the body with the largest `by` of its sample named.
+pub fn run_stop(
+    s: &Sample,
+    bodies: &Bodies,
+    by: impl Fn(&BodySample) -> f64,
+    quantity: &str,
+    value: f64,
+    message: String,
+) -> BlowUp {
+    let body = s
+        .bodies
+        .iter()
+        .enumerate()
+        .max_by(|a, b| by(a.1).total_cmp(&by(b.1)))
+        .and_then(|(k, _)| bodies.0.get(k))
+        .map_or(String::new(), |b| b.name.clone());
+    BlowUp {
+        step: s.step,
+        time: s.time,
+        particle: None,
+        body,
+        quantity: quantity.into(),
+        value,
+        message,
     }
 }
 
