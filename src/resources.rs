@@ -192,6 +192,22 @@ impl ContactWork {
         }
         &mut self.accel
     }
+
+    /// `work`'s rows, or `spare`'s where the world has no [`ContactWork`] (a system run on
+    /// its own, as the tests do).
+    pub fn rows_of<'a>(
+        work: Option<&'a mut ContactWork>,
+        spare: &'a mut Vec<DVec2>,
+        n: usize,
+    ) -> &'a mut [DVec2] {
+        match work {
+            Some(w) => w.rows(n),
+            None => {
+                spare.resize(n, DVec2::ZERO);
+                spare
+            }
+        }
+    }
 }
 
 /// The power of the artificial stress on the material in the step just computed, W/m:

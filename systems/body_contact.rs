@@ -171,7 +171,7 @@ pub fn body_contact(
     clock: Res<SimClock>,
     mut scratch: Local<ContactScratch>,
     mut heat: ResMut<crate::resources::FrictionHeat>,
-    mut work: ResMut<crate::resources::ContactWork>,
+    mut work: Option<ResMut<crate::resources::ContactWork>>,
 ) {
     let Some((kin, part, mat, den, dmg, mut acc)) = particle_table!(q) else {
         return;
@@ -272,7 +272,8 @@ pub fn body_contact(
             (f / mi, q, fsum / mi)
         })
         .collect_into_vec(forces);
-    let ca = work.rows(kin.len());
+    let mut spare = Vec::new();
+    let ca = crate::resources::ContactWork::rows_of(work.as_deref_mut(), &mut spare, kin.len());
     let mut total = 0.0;
     for (&i, (f, q, an)) in rows.iter().zip(forces.iter()) {
         acc[i as usize].a += *f;

@@ -168,7 +168,7 @@ pub fn bonded_forces(
     nl: Res<NeighborList>,
     cfg: Res<SimConfig>,
     mut rows: Local<InterfaceRows>,
-    mut art_work: ResMut<crate::resources::ArtificialStressWork>,
+    mut art_work: Option<ResMut<crate::resources::ArtificialStressWork>>,
 ) {
     let Some((kin, part, mat, den, st, dmg, mut acc, mut en)) = particle_table!(q) else {
         return;
@@ -254,7 +254,9 @@ pub fn bonded_forces(
             acc[i].a += a;
             en[i].de += de;
             en[i].de_art += de_art;
-            art_work.power += part[i].mass * de_art;
+            if let Some(art_work) = art_work.as_deref_mut() {
+                art_work.power += part[i].mass * de_art;
+            }
         }
     }
 }

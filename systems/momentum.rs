@@ -218,7 +218,7 @@ pub fn momentum(
     records: Option<Res<MomentumRecords>>,
     mut buf: Local<PairBuffer>,
     mut scr: Local<PairScratch<[f64; 4]>>,
-    mut art_work: ResMut<ArtificialStressWork>,
+    art_work: Option<ResMut<ArtificialStressWork>>,
 ) {
     let Some((kin, part, mat, den, st, dmg, mut acc, mut en)) = particle_table!(q) else {
         return;
@@ -292,10 +292,12 @@ pub fn momentum(
         e.de = 0.5 * t[2];
         e.de_art = 0.5 * t[3];
     });
-    art_work.power = match cfg.art_eps > 0.0 {
-        true => crate::systems::ordered_sum(n, |i| part[i].mass * en[i].de_art),
-        false => 0.0,
-    };
+    if let Some(mut art_work) = art_work {
+        art_work.power = match cfg.art_eps > 0.0 {
+            true => crate::systems::ordered_sum(n, |i| part[i].mass * en[i].de_art),
+            false => 0.0,
+        };
+    }
 }
 
 /// The symmetric tensor `s` (xx, yy, xy) times the row-major 2×2 matrix `c`, row-major.

@@ -87,7 +87,7 @@ pub fn repulsion(
     )>,
     cfg: Res<SimConfig>,
     nl: Res<NeighborList>,
-    mut work: ResMut<ContactWork>,
+    mut work: Option<ResMut<ContactWork>>,
 ) {
     let Some((kin, part, mat, dmg, mut acc)) = particle_table!(q) else {
         return;
@@ -186,7 +186,8 @@ pub fn repulsion(
     };
     // Each row's push also into the contacts' acceleration, whose work the kick books
     // ([`ContactWork`]).
-    let ca = work.rows(kin.len());
+    let mut spare = Vec::new();
+    let ca = ContactWork::rows_of(work.as_deref_mut(), &mut spare, kin.len());
     acc.par_iter_mut()
         .zip(ca.par_iter_mut())
         .enumerate()

@@ -88,7 +88,7 @@ pub fn wall_contact(
     clock: Res<SimClock>,
     mut bounds: ResMut<Boundaries>,
     mut heat: ResMut<FrictionHeat>,
-    mut work: ResMut<ContactWork>,
+    mut work: Option<ResMut<ContactWork>>,
 ) {
     let Some((kin, part, mat, _dmg, mut acc)) = particle_table!(q) else {
         return;
@@ -102,14 +102,17 @@ pub fn wall_contact(
         half_inv_dt: if clock.dt > 0.0 { 0.5 / clock.dt } else { 0.0 },
     };
     let nb = bounds.0.len();
-    let ca = work.rows(kin.len());
+    let mut spare = Vec::new();
+    let ca = ContactWork::rows_of(work.as_deref_mut(), &mut spare, kin.len());
     let (forces, q, w) = if law.mu > 0.0 {
         contacts::<true>(kin, part, mat, acc, ca, &nl, &snap, &law, nb)
     } else {
         contacts::<false>(kin, part, mat, acc, ca, &nl, &snap, &law, nb)
     };
     heat.walls = q;
-    work.boundary_power += w;
+    if let Some(work) = work.as_deref_mut() {
+        work.boundary_power += w;
+    }
     for (info, f) in bounds.0.iter_mut().zip(forces) {
         info.force = f;
     }
