@@ -216,6 +216,12 @@ impl Material {
             shear: spec.shear_modulus(),
         }
     }
+
+    /// The EOS (4): P = c₀²(ρ − ρ₀), Pa.
+    #[inline(always)]
+    pub fn pressure(&self, rho: f64) -> f64 {
+        self.c0 * self.c0 * (rho - self.rho0)
+    }
 }
 
 impl ParticleBundle {

@@ -143,7 +143,7 @@ pub fn bonded_rates(
         let rate = d.rho * div;
         d.drho += rate;
         d.rho += dt * rate;
-        d.p = mat[i].c0 * mat[i].c0 * (d.rho - mat[i].rho0);
+        d.p = mat[i].pressure(d.rho);
         let s = &mut sr[i];
         s.d[0] += l[0];
         s.d[1] += l[3];

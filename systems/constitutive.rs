@@ -202,7 +202,7 @@ pub fn constitutive(
             let p = den[i].p;
             s.art = artificial_stress(-p + s.tau[0], -p + s.tau[1], s.tau[3], den[i].rho, art_eps);
         }
-        e.e += drift_work(&tau0, &s.tau, &sr[i].d, &den[i], m.c0, m.rho0, dt);
+        e.e += drift_work(&tau0, &s.tau, &sr[i].d, &den[i], m, dt);
     };
     match records.as_deref_mut() {
         Some(rec) => {
@@ -241,12 +241,11 @@ pub fn drift_work(
     tau: &[f64; 4],
     d: &[f64; 3],
     den: &Density,
-    c0: f64,
-    rho0: f64,
+    mat: &Material,
     dt: f64,
 ) -> f64 {
     let rho_prev = den.rho - dt * den.drho;
-    let p_prev = c0 * c0 * (rho_prev - rho0);
+    let p_prev = mat.pressure(rho_prev);
     let pressure = 0.5 * (p_prev + den.p) * (den.rho - rho_prev) / (rho_prev * den.rho);
     let t = |c: usize| 0.5 * (tau0[c] + tau[c]);
     let deviatoric = (t(0) * d[0] + t(1) * d[1] + 2.0 * t(3) * d[2]) * dt / den.rho;
@@ -265,6 +264,13 @@ mod tests {
     #[test]
     fn drift_work_returns_an_elastic_cycle() {
         let (rho0, c0, g, n) = (1000.0, 1000.0, 1e9, 20);
+        let mat = Material {
+            id: 0,
+            rho0,
+            c0,
+            cl: c0,
+            shear: g,
+        };
         let (amp, gamma_amp, dt) = (1e-3, 1e-3, 1e-6);
         let (mut trapezoid, mut endpoint) = (0.0, 0.0);
         let state = |k: usize| {
@@ -276,12 +282,12 @@ mod tests {
             let den = Density {
                 rho: r1,
                 drho: (r1 - r0) / dt,
-                p: c0 * c0 * (r1 - rho0),
+                p: mat.pressure(r1),
             };
             // Shear: τ_xy = G γ, ε̇_xy = γ̇/2.
             let (t0, t1) = ([0.0, 0.0, 0.0, g * g0], [0.0, 0.0, 0.0, g * g1]);
             let d = [0.0, 0.0, 0.5 * (g1 - g0) / dt];
-            trapezoid += drift_work(&t0, &t1, &d, &den, c0, rho0, dt);
+            trapezoid += drift_work(&t0, &t1, &d, &den, &mat, dt);
             endpoint += den.p * (r1 - r0) / (r0 * r1) + 2.0 * t1[3] * d[2] * dt / r1;
         }
         let peak = 0.5 * c0 * c0 * amp * amp + 0.5 * g * gamma_amp * gamma_amp / rho0;

@@ -90,7 +90,7 @@ pub fn density(
         let m = &mat[i];
         if !dmg[i].valid {
             d.drho = 0.0;
-            d.p = m.c0 * m.c0 * (d.rho - m.rho0);
+            d.p = m.pressure(d.rho);
             if fuse {
                 *s = StrainRate::default();
             }
@@ -103,7 +103,7 @@ pub fn density(
         let sum = t[0] + delta * h * m.c0 * t[1];
         d.drho = sum;
         d.rho += dt * sum;
-        d.p = m.c0 * m.c0 * (d.rho - m.rho0);
+        d.p = m.pressure(d.rho);
     });
 }
 
