@@ -137,11 +137,18 @@ pub struct Damage {
     /// or the distance to its nearest particle at the moment it failed if that was less (so
     /// the repulsion is born unloaded; see [`crate::systems::repulsion`]). 0 while valid.
     pub debris_r0: f64,
+    /// The damage law's time-windowed stress state (`numerics.damage_time_window`): the
+    /// exponential sums of (P, τ_xx, τ_yy, τ_zz, τ_xy) and of the weights, so that
+    /// `window[k] / window[5]` is the windowed value from the first step on. Zero without a
+    /// window.
+    #[serde(default)]
+    pub window: [f64; 6],
 }
 
 impl Default for Damage {
     fn default() -> Self {
         Self {
+            window: [0.0; 6],
             debris_r0: 0.0,
             d: 0.0,
             valid: true,

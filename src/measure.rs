@@ -1,8 +1,10 @@
 //! Measurements a scene asks for (`measure:`), computed from the samples of a run and written
 //! to `summary.json` → `measured`.
 
+use crate::die::DieGeometry;
 use crate::scene::{Measure, Quantity, Scene};
 use crate::state::State;
+use glam::DVec2;
 use serde_json::{Map, Value, json};
 
 /// Collects what the measurements need at every time-series sample.
@@ -27,7 +29,7 @@ impl Sampler {
                     let ax = if *axis == Quantity::X { "x" } else { "y" };
                     find(&format!("{point}_{ax}"))
                 }
-                Measure::RegionMean { .. } => None,
+                Measure::RegionMean { .. } | Measure::ExitSection { .. } => None,
             })
             .collect();
         Self {
@@ -69,6 +71,7 @@ impl Sampler {
                         self.data[k].push((t, scale * sum / n as f64));
                     }
                 }
+                Measure::ExitSection { .. } => {}
             }
         }
     }
@@ -85,8 +88,10 @@ impl Sampler {
         }
     }
 
-    /// The measured values (null where the run did not give enough samples).
-    pub fn finish(&self) -> Value {
+    /// The measured values (null where the run did not give enough samples); `end` is the
+    /// final state with the scene's body names and its die, for the measures of the final
+    /// state.
+    pub fn finish(&self, end: Option<(&State, &[String], &DieGeometry)>) -> Value {
         let mut out = Map::new();
         for (k, m) in self.measures.iter().enumerate() {
             let d = &self.data[k];
@@ -95,11 +100,86 @@ impl Sampler {
                 Measure::Amplitude { .. } => amplitude(d).map(Value::from),
                 Measure::RegionMean { .. } => (!d.is_empty())
                     .then(|| json!(d.iter().map(|x| x.1).sum::<f64>() / d.len() as f64)),
+                Measure::ExitSection {
+                    body,
+                    quantity,
+                    behind_head,
+                    ..
+                } => end.and_then(|(st, names, die)| {
+                    let b = names.iter().position(|n| n == body)? as u16;
+                    exit_section(st, die, b, *quantity, *behind_head)
+                }),
             };
             out.insert(m.name().to_string(), v.unwrap_or(Value::Null));
         }
         Value::Object(out)
     }
+}
+
+/// Order statistics of a sample: median, p90, p99 (nearest rank on the sorted values), max
+/// and count; null when empty.
+pub fn order_stats(mut v: Vec<f64>) -> Value {
+    if v.is_empty() {
+        return json!({ "n": 0, "median": null, "p90": null, "p99": null, "max": null });
+    }
+    v.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        let r = (p * (v.len() - 1) as f64).round() as usize;
+        v[r.min(v.len() - 1)]
+    };
+    json!({ "n": v.len(), "median": q(0.5), "p90": q(0.9), "p99": q(0.99), "max": v[v.len() - 1] })
+}
+
+/// [`Measure::ExitSection`]: `quantity` of body `b`'s valid particles in the exit channel
+/// between `behind.0` and `behind.1` behind the head, by thirds of the section (lateral
+/// distance u from the inner wall: inner u < W/3, middle, floor u > 2W/3) and all.
+pub fn exit_section(
+    st: &State,
+    die: &DieGeometry,
+    b: u16,
+    quantity: Quantity,
+    behind: (f64, f64),
+) -> Option<Value> {
+    let w = die.spec.channel_width;
+    let (c, e) = (die.inner_corner, die.exit_dir);
+    // Toward the material from the exit channel's inner wall.
+    let n = DVec2::new(e.y, -e.x);
+    let at = |i: usize| {
+        let r = st.x[i] - c;
+        (r.dot(e), r.dot(n))
+    };
+    let inside: Vec<usize> = (0..st.id.len())
+        .filter(|&i| st.valid[i] && st.body[i] == b)
+        .filter(|&i| {
+            let (s, u) = at(i);
+            s > 0.0 && (0.0..=w).contains(&u)
+        })
+        .collect();
+    let head = inside
+        .iter()
+        .map(|&i| at(i).0)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !head.is_finite() {
+        return None;
+    }
+    let mut thirds: [Vec<f64>; 3] = Default::default();
+    for &i in &inside {
+        let (s, u) = at(i);
+        if s < head - behind.1 || s > head - behind.0 {
+            continue;
+        }
+        let k = ((3.0 * u / w) as usize).min(2);
+        thirds[k].push(st.get(quantity, i));
+    }
+    let all: Vec<f64> = thirds.iter().flatten().copied().collect();
+    let [inner, middle, floor] = thirds;
+    Some(json!({
+        "head_m": head,
+        "floor": order_stats(floor),
+        "middle": order_stats(middle),
+        "inner": order_stats(inner),
+        "all": order_stats(all),
+    }))
 }
 
 /// Times at which a sampled signal crosses its initial value (linear interpolation).
@@ -167,5 +247,48 @@ mod tests {
         let p = period(&d).unwrap();
         assert!((p - t_true).abs() / t_true < 1e-4, "{p}");
         assert!((amplitude(&d).unwrap() - a).abs() / a < 1e-3);
+    }
+
+    #[test]
+    fn order_stats_take_nearest_ranks() {
+        let v = order_stats((1..=101).map(f64::from).collect());
+        assert_eq!(v["n"], 101);
+        assert_eq!(v["median"], 51.0);
+        assert_eq!(v["p90"], 91.0);
+        assert_eq!(v["p99"], 100.0);
+        assert_eq!(v["max"], 101.0);
+        assert!(order_stats(vec![])["median"].is_null());
+    }
+
+    /// A lattice filling the exit channel of the paper's die from 0 to 20 mm, its damage
+    /// equal to the lateral distance from the inner wall: each third holds its own values,
+    /// and the window 4.1–10.1 mm behind the head keeps 12 of the 40 columns.
+    #[test]
+    fn exit_section_takes_the_window_behind_the_head_by_thirds() {
+        let die = crate::die::build_die(&crate::die::DieSpec::paper(), 0.0005).expect("die");
+        let w = die.spec.channel_width;
+        let mut st = State::default();
+        let (nx, ny) = (40, 20);
+        for i in 0..nx {
+            for j in 0..ny {
+                let p = DVec2::new((i as f64 + 0.5) * 0.0005, -(j as f64 + 0.5) * 0.0005);
+                st.id.push(st.id.len() as u32);
+                st.body.push(0);
+                st.x.push(p);
+                st.valid.push(true);
+                st.damage.push(-p.y / w);
+            }
+        }
+        let v = exit_section(&st, &die, 0, Quantity::Damage, (0.0041, 0.0101)).expect("stats");
+        assert!((v["head_m"].as_f64().unwrap() - 0.01975).abs() < 1e-12);
+        assert_eq!(v["all"]["n"], 12 * ny);
+        for (third, lo, hi) in [
+            ("inner", 0.0, 1.0 / 3.0),
+            ("middle", 1.0 / 3.0, 2.0 / 3.0),
+            ("floor", 2.0 / 3.0, 1.0),
+        ] {
+            let m = v[third]["median"].as_f64().unwrap();
+            assert!(m > lo && m < hi, "{third}: median {m}");
+        }
     }
 }

@@ -45,6 +45,9 @@ pub struct SimConfig {
     /// Smoothing length of the damage laws' averaged stress state, m (0: each particle's
     /// own; `numerics.damage_smoothing` × h).
     pub damage_smoothing: f64,
+    /// Time constant of the damage laws' low-pass of the stress state, s (0: none;
+    /// `numerics.damage_time_window`).
+    pub damage_time_window: f64,
     /// Particles whose D reaches D_c become invalid (`numerics.damage_coupling` = `Coupled` or
     /// `Erosion`); false: damage is an indicator only.
     pub damage_coupled: bool,

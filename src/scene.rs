@@ -414,6 +414,14 @@ pub struct Numerics {
     /// see [`crate::systems::damage_state`].
     #[serde(default)]
     pub damage_smoothing: f64,
+    /// Time window τ_w of the stress state the damage laws read, s: a first-order low-pass
+    /// (exponential average, start-up normalised) of P and τ with time constant τ_w, taken
+    /// after the kernel average. Under the quasi-static speed-up the stress oscillates with
+    /// elastic waves that the slow process does not have; a window longer than their transit
+    /// and shorter than a material point's passage through the shear zone keeps the
+    /// quasi-static stress (docs/physics.md §2.5). 0 (default): this step's stress.
+    #[serde(default)]
+    pub damage_time_window: f64,
     /// How bodies meet: [`BodyInterface::Contact`] (default) or [`BodyInterface::Bonded`].
     #[serde(default)]
     pub body_interface: BodyInterface,
@@ -719,6 +727,21 @@ pub enum Measure {
         /// Time window (t0, t1), s.
         window: (f64, f64),
     },
+    /// Statistics (median, p90, p99, max, count) of `quantity` over the final state's valid
+    /// particles of `body` in the die's exit channel between `behind_head.0` and
+    /// `behind_head.1` (m) behind the extrudate's head (its farthest particle along the exit
+    /// direction), by thirds of the section: `floor` (outer wall), `middle`, `inner` (inner
+    /// wall), and `all`. The steady window of a pass, head transient excluded.
+    ExitSection {
+        /// Key in `measured`.
+        name: String,
+        /// Body name.
+        body: String,
+        /// Quantity.
+        quantity: Quantity,
+        /// (nearer, farther) distance behind the head, m.
+        behind_head: (f64, f64),
+    },
 }
 
 impl Measure {
@@ -727,7 +750,8 @@ impl Measure {
         match self {
             Measure::Period { name, .. }
             | Measure::Amplitude { name, .. }
-            | Measure::RegionMean { name, .. } => name,
+            | Measure::RegionMean { name, .. }
+            | Measure::ExitSection { name, .. } => name,
         }
     }
 }
@@ -982,6 +1006,13 @@ fn check_numerics(n: &Numerics) -> Result<(), Invalid> {
         (
             "numerics.damage_smoothing",
             n.damage_smoothing,
+            0.0,
+            1.0,
+            true,
+        ),
+        (
+            "numerics.damage_time_window",
+            n.damage_time_window,
             0.0,
             1.0,
             true,
@@ -1475,6 +1506,30 @@ fn check_measures(scene: &Scene) -> Result<(), Invalid> {
                     &format!("{f}.window"),
                     format!("{window:?}"),
                     "t0 < t1",
+                )?;
+            }
+            Measure::ExitSection {
+                body, behind_head, ..
+            } => {
+                ensure(
+                    scene.bodies.iter().any(|b| &b.name == body),
+                    &format!("{f}.body"),
+                    body,
+                    "the name of a body of the scene",
+                )?;
+                ensure(
+                    scene.die.is_some(),
+                    &format!("{f}.die"),
+                    "none",
+                    "a scene with a die (the exit channel is the die's)",
+                )?;
+                ensure(
+                    0.0 <= behind_head.0
+                        && behind_head.0 < behind_head.1
+                        && behind_head.1.is_finite(),
+                    &format!("{f}.behind_head"),
+                    format!("{behind_head:?}"),
+                    "0 <= nearer < farther, in m",
                 )?;
             }
         }

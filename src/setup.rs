@@ -322,6 +322,7 @@ fn sim_config(ls: &LoadedScene, kernel: CubicSpline, time_scale: f64) -> SimConf
         gradient_correction: nm.gradient_correction,
         density_diffusion: nm.density_diffusion,
         damage_smoothing: nm.damage_smoothing * kernel.h,
+        damage_time_window: nm.damage_time_window,
         damage_coupled: nm.damage_coupling.invalidates(),
         damage_softens: nm.damage_coupling.softens(),
         debris: crate::schedule::plan(ls).has("repulsion"),

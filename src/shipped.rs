@@ -10,6 +10,10 @@ pub const SCENES: &[(&str, &str)] = &[
         include_str!("../scenes/verification/segal.ron"),
     ),
     (
+        "verification/segal_noise.ron",
+        include_str!("../scenes/verification/segal_noise.ron"),
+    ),
+    (
         "verification/oscillating_plate.ron",
         include_str!("../scenes/verification/oscillating_plate.ron"),
     ),

@@ -366,6 +366,21 @@ pub struct IsolationScratch {
     failed_now: Vec<bool>,
 }
 
+/// One step of the damage law's time window: the exponential sums `w` (P, τ, weight) take
+/// the new state with weight `a` and the old with 1 − a; returns the windowed (P, τ), the
+/// sums divided by the summed weights (the first step's state itself, whatever a).
+fn windowed(w: &mut [f64; 6], a: f64, p: f64, tau: [f64; 4]) -> (f64, [f64; 4]) {
+    let new = [p, tau[0], tau[1], tau[2], tau[3], 1.0];
+    for k in 0..6 {
+        w[k] = (1.0 - a) * w[k] + a * new[k];
+    }
+    if w[5] <= 0.0 {
+        return (p, tau);
+    }
+    let g = 1.0 / w[5];
+    (w[0] * g, [w[1] * g, w[2] * g, w[3] * g, w[4] * g])
+}
+
 /// Accumulates damage (12), (13) from this step's plastic increment and invalidates the
 /// particles that reach D_c.
 #[allow(clippy::too_many_arguments)] // a system's parameters are its data
@@ -401,26 +416,30 @@ pub fn damage(
     let averaged = averaged
         .as_deref()
         .filter(|a| cfg.damage_smoothing > 0.0 && a.rows.len() == dmg.len());
+    // With `numerics.damage_time_window` τ_w the law reads the stress low-passed over the
+    // last drift's interval: weight a = 1 − exp(−Δt/τ_w) for the new value.
+    let window = (cfg.damage_time_window > 0.0)
+        .then(|| 1.0 - (-clock.dt_prev / cfg.damage_time_window).exp());
     let one = |acc: &mut Pass, i: usize, d: &mut Damage| {
         let s = &st[i];
-        let (state, eps_p, dep) = if let Some(avg) = averaged {
+        let (mut p, mut tau, mut seq, eps_p, dep) = if let Some(avg) = averaged {
             let a = &avg.rows[i];
             let seq = crate::systems::constitutive::von_mises(&a.tau);
-            (
-                StressState::of(a.p, &a.tau, seq, mat[i].shear),
-                a.eps_p,
-                a.dep,
-            )
+            (a.p, a.tau, seq, a.eps_p, a.dep)
         } else {
-            (
-                StressState::of(den[i].p, &s.tau, s.seq, mat[i].shear),
-                s.eps_p,
-                s.dep,
-            )
+            (den[i].p, s.tau, s.seq, s.eps_p, s.dep)
         };
-        if !d.valid || dep <= 0.0 {
+        if !d.valid {
             return;
         }
+        if let Some(a) = window {
+            (p, tau) = windowed(&mut d.window, a, p, tau);
+            seq = crate::systems::constitutive::von_mises(&tau);
+        }
+        if dep <= 0.0 {
+            return;
+        }
+        let state = StressState::of(p, &tau, seq, mat[i].shear);
         let spec = &mats.entries[mat[i].id as usize].1;
         let Some(law) = spec.damage.as_ref() else {
             return;
@@ -596,6 +615,32 @@ fn isolated_fragments(
 mod tests {
     use super::*;
     use crate::materials::lookup;
+
+    /// The time window is a first-order low-pass normalised from its start: the first
+    /// state is read as it is, a constant stays constant, and a step reaches 1 − e^(−t/τ).
+    #[test]
+    fn time_window_is_a_normalised_first_order_low_pass() {
+        let (tau_w, dt): (f64, f64) = (1.0e-5, 1.0e-8);
+        let a = 1.0 - (-dt / tau_w).exp();
+        let mut w = [0.0; 6];
+        let (p, t) = windowed(&mut w, a, 7.0, [1.0, 2.0, 3.0, 4.0]);
+        assert_eq!((p, t), (7.0, [1.0, 2.0, 3.0, 4.0]));
+        for _ in 0..100 {
+            let (p, _) = windowed(&mut w, a, 7.0, [1.0, 2.0, 3.0, 4.0]);
+            assert!((p - 7.0).abs() < 1e-12, "{p}");
+        }
+        // From a long constant 0, a unit step: after t = τ it reads 1 − 1/e.
+        let mut w = [0.0; 6];
+        for _ in 0..100_000 {
+            windowed(&mut w, a, 0.0, [0.0; 4]);
+        }
+        let mut p = 0.0;
+        for _ in 0..1000 {
+            p = windowed(&mut w, a, 1.0, [0.0; 4]).0;
+        }
+        let exact = 1.0 - (-1.0f64).exp();
+        assert!((p - exact).abs() < 1e-6, "{p} against {exact}");
+    }
 
     fn law(name: &str) -> DamageLaw {
         lookup(name).and_then(|m| m.damage).expect("damage law")

@@ -479,6 +479,7 @@ fn insert_config_with(world: &mut World, dx: f64, damage_coupled: bool, damage_s
         debris_damping: 0.0,
         density_diffusion: 0.0,
         damage_smoothing: 0.0,
+        damage_time_window: 0.0,
         damage_coupled,
         damage_softens,
         debris: damage_coupled,

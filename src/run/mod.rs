@@ -539,13 +539,18 @@ fn run_on_pool(sim: &mut Simulation, opts: &RunOptions) -> anyhow::Result<RunRep
         summary::Status::Stopped
     };
     let names = sim.world.resource::<Boundaries>().names();
+    let body_names: Vec<String> = sc.bodies.iter().map(|b| b.name.clone()).collect();
     let facts = summary::RunFacts {
         status,
         failure: failure.clone(),
         wall,
         steps_done: d.steps_done,
         frames,
-        measured: sampler.finish(),
+        measured: sampler.finish(
+            sim.world
+                .get_resource::<crate::setup::Die>()
+                .map(|d| (&st, &body_names[..], &d.0)),
+        ),
         energy: d.audit.report(&names),
         watch: d.watch,
         punch: punch_idx.is_some(),

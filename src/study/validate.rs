@@ -127,7 +127,10 @@ fn stress(a: &ValidateArgs, out: &Path, doc: &Path) -> anyhow::Result<ExitCode> 
 struct Case {
     id: &'static str,
     scene: &'static str,
-    quick: &'static [(&'static str, &'static str)],
+    /// Overrides of every run of the case (the noise floor's dx).
+    sets: &'static [(&'static str, &'static str)],
+    /// Overrides of a quick run; `None`: the case is not run by `--quick`.
+    quick: Option<&'static [(&'static str, &'static str)]>,
     /// Map fields of the last frame for the report.
     maps: &'static [&'static str],
 }
@@ -136,40 +139,72 @@ const CASES: &[Case] = &[
     Case {
         id: "flyer",
         scene: "verification/flyer.ron",
-        quick: &[],
+        sets: &[],
+        quick: Some(&[]),
         maps: &[],
     },
     Case {
         id: "plate",
         scene: "verification/oscillating_plate.ron",
-        quick: &[("numerics.dx", "0.002"), ("run.end_time", "0.3")],
+        sets: &[],
+        quick: Some(&[("numerics.dx", "0.002"), ("run.end_time", "0.3")]),
         maps: &["syy"],
     },
     Case {
         id: "segal",
         scene: "verification/segal.ron",
-        quick: &[("numerics.dx", "0.001")],
+        sets: &[],
+        quick: Some(&[("numerics.dx", "0.001")]),
         maps: &["eq_strain"],
     },
     Case {
         id: "fe_can",
         scene: "fe_can.ron",
-        quick: &[("numerics.dx", "0.001")],
+        sets: &[],
+        quick: Some(&[("numerics.dx", "0.001")]),
         maps: &["eq_strain", "damage"],
     },
     Case {
         id: "al_can",
         scene: "al_can.ron",
-        quick: &[("numerics.dx", "0.001")],
+        sets: &[],
+        quick: Some(&[("numerics.dx", "0.001")]),
         maps: &["eq_strain", "damage"],
     },
     Case {
         id: "mg_bare",
         scene: "mg_bare.ron",
-        quick: &[("numerics.dx", "0.001")],
+        sets: &[],
+        quick: Some(&[("numerics.dx", "0.001")]),
         maps: &["eq_strain", "damage"],
     },
+    Case {
+        id: "noise_1",
+        scene: "verification/segal_noise.ron",
+        sets: &[("numerics.dx", "0.001")],
+        quick: Some(&[]),
+        maps: &[],
+    },
+    Case {
+        id: "noise_0.5",
+        scene: "verification/segal_noise.ron",
+        sets: &[("numerics.dx", "0.0005")],
+        quick: None,
+        maps: &[],
+    },
+    Case {
+        id: "noise_0.25",
+        scene: "verification/segal_noise.ron",
+        sets: &[],
+        quick: None,
+        maps: &["damage"],
+    },
 ];
+
+/// The damage noise floor's bars (segal_noise.ron, steady window): the median and p99 of
+/// the Cockcroft–Latham integral and the largest median of a third of the section, against
+/// an exact 0.
+const NOISE_BARS: (f64, f64, f64) = (0.01, 0.03, 0.02);
 
 /// One line of the report: a result beside its reference.
 struct Check {
@@ -371,6 +406,31 @@ fn checks(d: &Done) -> Vec<Check> {
                 Some(dist.is_some_and(|d| d <= 0.003)),
             );
         }
+        id if id.starts_with("noise_") => {
+            let cl = &s["measured"]["cl_integral"];
+            let g = |t: &str, k: &str| cl[t][k].as_f64();
+            let thirds = ["floor", "middle", "inner"]
+                .iter()
+                .filter_map(|t| g(t, "median"))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let (bm, bp, bt) = NOISE_BARS;
+            let (med, p99) = (g("all", "median"), g("all", "p99"));
+            push(
+                &format!(
+                    "damage noise floor at dx = {} mm: C-L integral, steady window",
+                    id.trim_start_matches("noise_")
+                ),
+                match (med, p99) {
+                    (Some(m), Some(p)) => {
+                        format!("median {m:.3}, p99 {p:.3}, largest third's median {thirds:.3}")
+                    }
+                    _ => "– (no particle in the window)".into(),
+                },
+                "0 (exact; rigid-plastic FE ≤ 0.006)".into(),
+                &format!("median ≤ {bm}, p99 ≤ {bp}, thirds ≤ {bt}"),
+                Some(med.is_some_and(|m| m <= bm) && p99.is_some_and(|p| p <= bp) && thirds <= bt),
+            );
+        }
         _ => {}
     }
     out
@@ -490,6 +550,44 @@ fn ecap_table(done: &[Done]) -> String {
     m
 }
 
+/// `--only` names a case by its id; `noise` names the noise floor at every dx.
+fn only_matches(only: &str, id: &str) -> bool {
+    only == id || (only == "noise" && id.starts_with("noise_"))
+}
+
+/// The noise floor's table: the integral by third of the section at each dx.
+fn noise_table(done: &[Done]) -> String {
+    let mut m = String::from(
+        "| dx (mm) | command | particles | wall s | floor third: median / p90 / p99 / max | middle | inner-corner third | all: median / p99 / max | exit strain, all: median |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+    );
+    let st = |v: &Value, keys: &[&str]| {
+        keys.iter()
+            .map(|k| v[*k].as_f64().map_or("–".into(), |x| format!("{x:.3}")))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    for d in done.iter().filter(|d| d.case.id.starts_with("noise_")) {
+        let s = &d.summary;
+        let cl = &s["measured"]["cl_integral"];
+        let q = ["median", "p90", "p99", "max"];
+        let _ = writeln!(
+            m,
+            "| {} | `{}` | {} | {:.0} | {} | {} | {} | {} | {} |",
+            d.case.id.trim_start_matches("noise_"),
+            d.command,
+            grouped(s["particles"].as_u64().unwrap_or(0)),
+            s["wall_seconds"].as_f64().unwrap_or(f64::NAN),
+            st(&cl["floor"], &q),
+            st(&cl["middle"], &q),
+            st(&cl["inner"], &q),
+            st(&cl["all"], &["median", "p99", "max"]),
+            st(&s["measured"]["exit_strain"]["all"], &["median"]),
+        );
+    }
+    m
+}
+
 /// Runs `ecap-ecs validate`.
 pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     if let Some(n) = a.threads {
@@ -498,8 +596,15 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
             .build_global()?;
     }
     let known: Vec<&str> = CASES.iter().map(|c| c.id).collect();
-    if let Some(bad) = a.only.iter().find(|o| !known.contains(&o.as_str())) {
-        anyhow::bail!("--only {bad}: no such case; allowed: {}", known.join(", "));
+    if let Some(bad) = a
+        .only
+        .iter()
+        .find(|o| !known.iter().any(|k| only_matches(o, k)))
+    {
+        anyhow::bail!(
+            "--only {bad}: no such case; allowed: {}, noise (all three)",
+            known.join(", ")
+        );
     }
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(match (a.stress, a.quick) {
@@ -523,21 +628,21 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     let mut done = Vec::new();
     let cases: Vec<&'static Case> = CASES
         .iter()
-        .filter(|c| a.only.is_empty() || a.only.iter().any(|o| o == c.id))
+        .filter(|c| a.only.is_empty() || a.only.iter().any(|o| only_matches(o, c.id)))
+        .filter(|c| !a.quick || c.quick.is_some())
         .collect();
     for (k, c) in cases.iter().enumerate() {
         let mut ov: Vec<(String, String)> = super::LEAN_OUTPUTS
             .iter()
             .map(|(k, v)| (k.to_string(), v.to_string()))
             .collect();
-        let set: Vec<(String, String)> = if a.quick {
-            c.quick
-                .iter()
-                .map(|(k, v)| (k.to_string(), v.to_string()))
-                .collect()
-        } else {
-            vec![]
-        };
+        let quick = if a.quick { c.quick.unwrap_or(&[]) } else { &[] };
+        let set: Vec<(String, String)> = c
+            .sets
+            .iter()
+            .chain(quick)
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
         ov.extend(set.iter().cloned());
         let (file, text) = crate::shipped::find(c.scene).expect("a shipped scene");
         let ls = scene::load_str(text, file, &ov)?;
@@ -629,6 +734,7 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
         .replace("{{summary}}", summary_table(&cs).trim_end())
         .replace("{{closed_form}}", closed_form_table(&cs).trim_end())
         .replace("{{ecap}}", ecap_table(&done).trim_end())
+        .replace("{{noise}}", noise_table(&done).trim_end())
         .replace("{{figures}}", figs.trim_end())
         .replace(
             "{{stress}}",
