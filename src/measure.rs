@@ -15,6 +15,10 @@ pub struct Sampler {
     cols: Vec<Option<usize>>,
     /// Per measure: sampled (t, value).
     data: Vec<Vec<(f64, f64)>>,
+    /// The die's shear plane (inner corner, outer corner), when there is a die.
+    plane: Option<(DVec2, DVec2)>,
+    /// Bodies of the scene.
+    bodies: usize,
 }
 
 impl Sampler {
@@ -29,10 +33,19 @@ impl Sampler {
                     let ax = if *axis == Quantity::X { "x" } else { "y" };
                     find(&format!("{point}_{ax}"))
                 }
-                Measure::RegionMean { .. } | Measure::ExitSection { .. } => None,
+                Measure::RegionMean { .. }
+                | Measure::ExitSection { .. }
+                | Measure::ShearPlane { .. } => None,
             })
             .collect();
+        let plane = scene
+            .die
+            .as_ref()
+            .and_then(|d| crate::die::build_die(d, scene.numerics.dx).ok())
+            .map(|g| g.shear_plane());
         Self {
+            plane,
+            bodies: scene.bodies.len(),
             time_col: find("time").unwrap_or(0),
             data: vec![Vec::new(); measures.len()],
             cols: cols_idx,
@@ -72,6 +85,19 @@ impl Sampler {
                     }
                 }
                 Measure::ExitSection { .. } => {}
+                Measure::ShearPlane {
+                    window, half_width, ..
+                } => {
+                    if t < window.0 || t > window.1 {
+                        continue;
+                    }
+                    if let Some((a, b)) = self.plane {
+                        // One sample: per body (σ_m, η, σ₁/σ_eq, σ_eq, count), all at t.
+                        for q in shear_plane_sample(st, a, b, *half_width, self.bodies) {
+                            self.data[k].extend(q.iter().map(|v| (t, *v)));
+                        }
+                    }
+                }
             }
         }
     }
@@ -100,6 +126,7 @@ impl Sampler {
                 Measure::Amplitude { .. } => amplitude(d).map(Value::from),
                 Measure::RegionMean { .. } => (!d.is_empty())
                     .then(|| json!(d.iter().map(|x| x.1).sum::<f64>() / d.len() as f64)),
+                Measure::ShearPlane { .. } => shear_plane_finish(d, end.map(|e| e.1)),
                 Measure::ExitSection {
                     body,
                     quantity,
@@ -179,6 +206,116 @@ pub fn exit_section(
         "middle": order_stats(middle),
         "inner": order_stats(inner),
         "all": order_stats(all),
+    }))
+}
+
+/// Values per body and sample of [`Measure::ShearPlane`]: σ_m, η, σ₁/σ_eq, σ_eq, count.
+const PLANE_Q: usize = 5;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// One sample of [`Measure::ShearPlane`]: per body, the medians of σ_m, η, σ₁/σ_eq and σ_eq
+/// over its valid particles within `hw` of the segment a–b (projected inside it), and their
+/// count (NaN medians for a body with none).
+fn shear_plane_sample(
+    st: &State,
+    a: DVec2,
+    b: DVec2,
+    hw: f64,
+    bodies: usize,
+) -> Vec<[f64; PLANE_Q]> {
+    let (d, len) = ((b - a).normalize(), (b - a).length());
+    let mut vals: Vec<[Vec<f64>; 4]> = (0..bodies).map(|_| Default::default()).collect();
+    for i in 0..st.id.len() {
+        let r = st.x[i] - a;
+        let s = r.dot(d);
+        if !st.valid[i] || !(0.0..=len).contains(&s) || (r - s * d).length() > hw {
+            continue;
+        }
+        let Some(v) = vals.get_mut(st.body[i] as usize) else {
+            continue;
+        };
+        let ss = crate::materials::StressState::of(st.p[i], &st.tau[i], st.seq[i], 1.0);
+        v[0].push(-st.p[i]);
+        v[1].push(ss.eta);
+        v[2].push(ss.s1_ratio);
+        v[3].push(st.seq[i]);
+    }
+    vals.into_iter()
+        .map(|[sm, eta, s1, seq]| {
+            let n = sm.len() as f64;
+            [median(sm), median(eta), median(s1), median(seq), n]
+        })
+        .collect()
+}
+
+/// [`Measure::ShearPlane`] from its samples: per body the means over the samples of the
+/// medians, and the force balance's σ_m with its ratio to each body's measured σ_m.
+fn shear_plane_finish(d: &[(f64, f64)], names: Option<&[String]>) -> Option<Value> {
+    let names = names?;
+    let per = names.len() * PLANE_Q;
+    if d.is_empty() || per == 0 || d.len() % per != 0 {
+        return None;
+    }
+    let samples: Vec<&[(f64, f64)]> = d.chunks(per).collect();
+    let mut bodies = Map::new();
+    let mut balance = Vec::new();
+    for s in &samples {
+        let (mut num, mut count) = (0.0, 0.0);
+        for b in 0..names.len() {
+            let q = &s[b * PLANE_Q..(b + 1) * PLANE_Q];
+            if q[4].1 > 0.0 {
+                num += q[4].1 * q[3].1 / 3f64.sqrt();
+                count += q[4].1;
+            }
+        }
+        if count > 0.0 {
+            balance.push(-num / count);
+        }
+    }
+    let mean = |v: &[f64]| {
+        let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    let bal = mean(&balance);
+    for (b, name) in names.iter().enumerate() {
+        let col = |k: usize| -> Vec<f64> {
+            samples
+                .iter()
+                .filter(|s| s[b * PLANE_Q + 4].1 > 0.0)
+                .map(|s| s[b * PLANE_Q + k].1)
+                .collect()
+        };
+        let Some(sm) = mean(&col(0)) else {
+            continue;
+        };
+        bodies.insert(
+            name.clone(),
+            json!({
+                "sigma_m_pa": sm,
+                "eta": mean(&col(1)),
+                "s1_ratio": mean(&col(2)),
+                "seq_pa": mean(&col(3)),
+                "particles": mean(&col(4)),
+                "sigma_m_over_balance": bal.map(|b| sm / b),
+            }),
+        );
+    }
+    Some(json!({
+        "samples": samples.len(),
+        "balance_sigma_m_pa": bal,
+        "bodies": bodies,
     }))
 }
 
@@ -290,5 +427,48 @@ mod tests {
             let m = v[third]["median"].as_f64().unwrap();
             assert!(m > lo && m < hi, "{third}: median {m}");
         }
+    }
+
+    /// Two bodies on the shear plane of the paper's die, each in a uniform plastic state of
+    /// its own, and one particle off the band: the medians are each body's state, the
+    /// balance −Σ f_b σ_eq,b/√3 weights the bodies by their particles on the plane.
+    #[test]
+    fn shear_plane_gives_each_body_its_state_and_the_force_balance() {
+        let (a, b) = (DVec2::ZERO, DVec2::new(-0.01, -0.01));
+        let mut st = State::default();
+        // Pure shear τ_xy = k on a pressure k: σ_m = −k, η = −1/√3, σ₁ = 0.
+        let state = |k: f64| (k, [0.0, 0.0, 0.0, k]);
+        let mut add = |p: DVec2, body: u16, k: f64| {
+            let (pr, tau) = state(k);
+            st.id.push(st.id.len() as u32);
+            st.body.push(body);
+            st.x.push(p);
+            st.valid.push(true);
+            st.p.push(pr);
+            st.tau.push(tau);
+            st.seq.push(3f64.sqrt() * k);
+        };
+        for i in 0..8 {
+            add(b * (i as f64 + 0.5) / 10.0, 0, 50.0e6);
+        }
+        for i in 8..10 {
+            add(b * (i as f64 + 0.5) / 10.0, 1, 200.0e6);
+        }
+        add(DVec2::new(-0.002, -0.008), 1, 1.0e9);
+        let mut d = Vec::new();
+        for t in [0.0, 1.0] {
+            for q in shear_plane_sample(&st, a, b, 0.001, 2) {
+                d.extend(q.iter().map(|v| (t, *v)));
+            }
+        }
+        let names = ["core".to_string(), "can".to_string()];
+        let v = shear_plane_finish(&d, Some(&names)).expect("measured");
+        let core = &v["bodies"]["core"];
+        assert!((core["sigma_m_pa"].as_f64().unwrap() + 50.0e6).abs() < 1.0);
+        assert!((core["eta"].as_f64().unwrap() + 1.0 / 3f64.sqrt()).abs() < 1e-12);
+        assert!(core["s1_ratio"].as_f64().unwrap().abs() < 1e-12);
+        assert_eq!(v["bodies"]["can"]["particles"], 2.0);
+        let bal = -(0.8 * 50.0e6 + 0.2 * 200.0e6);
+        assert!((v["balance_sigma_m_pa"].as_f64().unwrap() - bal).abs() < 1.0);
     }
 }

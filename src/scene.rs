@@ -742,6 +742,20 @@ pub enum Measure {
         /// (nearer, farther) distance behind the head, m.
         behind_head: (f64, f64),
     },
+    /// The stress state on the die's shear plane (inner corner to outer corner) over the
+    /// time window (s): at each sample, per body, the medians over its valid particles
+    /// within `half_width` (m) of the plane of σ_m = −P, η = σ_m/σ_eq, σ₁/σ_eq (σ₁ the
+    /// largest principal stress, σ_zz included) and σ_eq; then their means over the
+    /// samples. Beside them, the exit block's force balance (docs/physics.md §5.1):
+    /// σ_m = −Σ_b f_b σ_eq,b/√3, f_b the body's share of the particles on the plane.
+    ShearPlane {
+        /// Key in `measured`.
+        name: String,
+        /// Time window (t0, t1), s.
+        window: (f64, f64),
+        /// Half-width of the band around the plane, m.
+        half_width: f64,
+    },
 }
 
 impl Measure {
@@ -751,7 +765,8 @@ impl Measure {
             Measure::Period { name, .. }
             | Measure::Amplitude { name, .. }
             | Measure::RegionMean { name, .. }
-            | Measure::ExitSection { name, .. } => name,
+            | Measure::ExitSection { name, .. }
+            | Measure::ShearPlane { name, .. } => name,
         }
     }
 }
@@ -1506,6 +1521,28 @@ fn check_measures(scene: &Scene) -> Result<(), Invalid> {
                     &format!("{f}.window"),
                     format!("{window:?}"),
                     "t0 < t1",
+                )?;
+            }
+            Measure::ShearPlane {
+                window, half_width, ..
+            } => {
+                ensure(
+                    scene.die.is_some(),
+                    &format!("{f}.die"),
+                    "none",
+                    "a scene with a die (the shear plane is the die's)",
+                )?;
+                ensure(
+                    window.0 < window.1 && window.0.is_finite() && window.1.is_finite(),
+                    &format!("{f}.window"),
+                    format!("{window:?}"),
+                    "t0 < t1",
+                )?;
+                ensure(
+                    *half_width > 0.0 && half_width.is_finite(),
+                    &format!("{f}.half_width"),
+                    half_width,
+                    "a positive width in m",
                 )?;
             }
             Measure::ExitSection {

@@ -588,6 +588,127 @@ fn noise_table(done: &[Done]) -> String {
     m
 }
 
+/// The main body of a die scene: the core of a canned billet, else the billet.
+fn main_body(d: &Done) -> &'static str {
+    if d.ls.scene.bodies.iter().any(|b| b.name == "core") {
+        "core"
+    } else {
+        "billet"
+    }
+}
+
+/// The shear plane's stress state of a run (`measured.shear_plane`), for the main body.
+fn plane(d: &Done, key: &str) -> Option<f64> {
+    f(
+        &d.summary,
+        &format!("measured.shear_plane.bodies.{}.{key}", main_body(d)),
+    )
+}
+
+/// The confinement checks across runs (docs/physics.md §5.1): each canned core's σ_m on the
+/// shear plane within 10 % of the exit block's force balance with the engine's own flow
+/// stresses, and its σ₁/σ_eq at least 0.15 below the bare billet's (a continuum solution,
+/// perfectly plastic: −0.26 for iron against −0.002 bare).
+fn confinement_checks(done: &[Done]) -> Vec<Check> {
+    let bare = done
+        .iter()
+        .find(|d| d.case.id == "mg_bare")
+        .and_then(|d| plane(d, "s1_ratio"));
+    let mut out = Vec::new();
+    for d in done
+        .iter()
+        .filter(|d| ["fe_can", "al_can"].contains(&d.case.id))
+    {
+        let ratio = plane(d, "sigma_m_over_balance");
+        let bal = f(&d.summary, "measured.shear_plane.balance_sigma_m_pa");
+        out.push(Check {
+            case: d.case.id,
+            what: format!(
+                "{}: core's shear-plane σ_m against the force balance",
+                d.case.id
+            ),
+            command: d.command.clone(),
+            result: match (plane(d, "sigma_m_pa"), ratio) {
+                (Some(sm), Some(r)) => {
+                    format!("{:.1} MPa ({})", sm / 1e6, pct(r - 1.0)).replace('-', "−")
+                }
+                _ => "–".into(),
+            },
+            reference: bal.map_or("–".into(), |b| {
+                format!("−Σ f_b σ_eq,b/√3 = {:.1} MPa", b / 1e6).replace('-', "−")
+            }),
+            bar: "10 %".into(),
+            pass: Some(ratio.is_some_and(|r| (r - 1.0).abs() <= 0.10)),
+        });
+        let s1 = plane(d, "s1_ratio");
+        out.push(Check {
+            case: d.case.id,
+            what: format!("{}: the can lowers the core's σ₁/σ_eq", d.case.id),
+            command: d.command.clone(),
+            result: s1.map_or("–".into(), |v| format!("{v:+.3}").replace('-', "−")),
+            reference: bare.map_or("bare billet: not run".into(), |b| {
+                format!(
+                    "bare billet {b:+.3}; continuum (perfectly plastic): iron −0.26, bare −0.002"
+                )
+                .replace('-', "−")
+            }),
+            bar: "0.15 below the bare".into(),
+            pass: match (s1, bare) {
+                (Some(v), Some(b)) => Some(v <= b - 0.15),
+                _ => None,
+            },
+        });
+    }
+    out
+}
+
+/// The shear plane's stress state of every die run: per run the main body's medians (means
+/// over the window's samples), the force balance, and the can's own state.
+fn confinement_table(done: &[Done]) -> String {
+    let mut m = String::from(
+        "| scene | body | σ_m (MPa) | η | σ₁/σ_eq | σ_eq (MPa) | particles on the plane | force balance σ_m (MPa) | σ_m / balance | can: σ_m (MPa), η, σ₁/σ_eq, σ_eq (MPa) |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let g =
+        |d: &Done, b: &str, k: &str| f(&d.summary, &format!("measured.shear_plane.bodies.{b}.{k}"));
+    for d in done
+        .iter()
+        .filter(|d| !d.summary["measured"]["shear_plane"].is_null())
+    {
+        let b = main_body(d);
+        let mpa = |v: Option<f64>| {
+            v.map_or("–".into(), |v| {
+                format!("{:.1}", v / 1e6).replace('-', "−")
+            })
+        };
+        let r3 = |v: Option<f64>| v.map_or("–".into(), |v| format!("{v:+.3}").replace('-', "−"));
+        let can = if g(d, "can", "sigma_m_pa").is_some() {
+            format!(
+                "{}, {}, {}, {}",
+                mpa(g(d, "can", "sigma_m_pa")),
+                r3(g(d, "can", "eta")),
+                r3(g(d, "can", "s1_ratio")),
+                mpa(g(d, "can", "seq_pa"))
+            )
+        } else {
+            "–".into()
+        };
+        let _ = writeln!(
+            m,
+            "| `{}` | {b} | {} | {} | {} | {} | {} | {} | {} | {can} |",
+            d.case.id,
+            mpa(g(d, b, "sigma_m_pa")),
+            r3(g(d, b, "eta")),
+            r3(g(d, b, "s1_ratio")),
+            mpa(g(d, b, "seq_pa")),
+            g(d, b, "particles").map_or("–".into(), |v| format!("{v:.0}")),
+            mpa(f(&d.summary, "measured.shear_plane.balance_sigma_m_pa")),
+            g(d, b, "sigma_m_over_balance").map_or("–".into(), |v| format!("{v:.2}")),
+        );
+    }
+    m
+}
+
 /// Runs `ecap-ecs validate`.
 pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     if let Some(n) = a.threads {
@@ -672,7 +793,8 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
             command,
         });
     }
-    let cs: Vec<Check> = done.iter().flat_map(checks).collect();
+    let mut cs: Vec<Check> = done.iter().flat_map(checks).collect();
+    cs.extend(confinement_checks(&done));
     // Figures beside the report: docs/verification/<case>_<field>.png.
     let stem = doc
         .file_stem()
@@ -735,6 +857,7 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
         .replace("{{closed_form}}", closed_form_table(&cs).trim_end())
         .replace("{{ecap}}", ecap_table(&done).trim_end())
         .replace("{{noise}}", noise_table(&done).trim_end())
+        .replace("{{confinement}}", confinement_table(&done).trim_end())
         .replace("{{figures}}", figs.trim_end())
         .replace(
             "{{stress}}",

@@ -27,6 +27,8 @@ def main(argv=None):
     ap.add_argument("--phi", type=float, default=90.0)
     ap.add_argument("--psi", type=float, default=0.0,
                     help="outer-corner arc angle Psi (Iwahashi), degrees; 0 = sharp")
+    ap.add_argument("--friction-m", type=float, default=0.0,
+                    help="Tresca friction factor m on all die walls (regularised); 0 = frictionless")
     ap.add_argument("--er", type=float, default=1e-2, help="regularisation er / (V/W)")
     ap.add_argument("--lines", type=int, default=60)
     ap.add_argument("--out")
@@ -44,7 +46,8 @@ def main(argv=None):
     results = []
     for c, t, phi in runs:
         r, _ = run_case(c, mesh=a.mesh, can_thickness=t, phi=phi, er_rel=a.er,
-                        n_lines=a.lines, verbose=not a.quiet, psi_arc=a.psi)
+                        n_lines=a.lines, verbose=not a.quiet, psi_arc=a.psi,
+                        friction_m=a.friction_m)
         results.append(r)
         if a.out:
             with open(a.out, "w") as f:

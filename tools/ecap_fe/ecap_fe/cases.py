@@ -68,7 +68,7 @@ def iwahashi_strain(phi_deg, psi_deg):
 
 
 def run_case(name, mesh="coarse", can_thickness=0.001, phi=90.0, er_rel=1e-2,
-             n_lines=60, verbose=True, W=0.010, geom_kw=None, psi_arc=0.0):
+             n_lines=60, verbose=True, W=0.010, geom_kw=None, psi_arc=0.0, friction_m=0.0):
     t0 = time.time()
     core_key, can_key, hard = CASES[name]
     core = make_material(core_key, hard)
@@ -76,7 +76,7 @@ def run_case(name, mesh="coarse", can_thickness=0.001, phi=90.0, er_rel=1e-2,
     t = can_thickness if can is not None else 0.0
     geom = Geometry(W=W, phi_deg=phi, psi_deg=psi_arc, **(geom_kw or {}))
     m, mesh_info = make_mesh(geom, mesh)
-    s = ECAPSolver(m, geom, core, can, t, er_rel=er_rel, verbose=verbose)
+    s = ECAPSolver(m, geom, core, can, t, er_rel=er_rel, verbose=verbose, friction_m=friction_m)
     mesh_info.update(n_elements=int(m.t.shape[1]), n_velocity_dofs=int(s.bv.N),
                      n_pressure_dofs=int(s.bp.N),
                      mesh_name=mesh if isinstance(mesh, str) else "custom")
@@ -90,7 +90,7 @@ def run_case(name, mesh="coarse", can_thickness=0.001, phi=90.0, er_rel=1e-2,
     thirds = aggregate_thirds(lines, W)
     fb = force_balance(core, can, t, W)
     res = dict(
-        case=name, phi_deg=phi, psi_arc_deg=psi_arc, can_thickness=t, W=W, V=s.V,
+        case=name, phi_deg=phi, psi_arc_deg=psi_arc, friction_tresca_m=friction_m, can_thickness=t, W=W, V=s.V,
         geometry=dict(y_in=geom.y_in, L_out=geom.L_out, outer_corner=list(map(float, geom.C)),
                       shear_plane_end=list(map(float, geom.S)),
                       arc_radius=(float(geom.arc['radius']) if geom.arc else 0.0)),

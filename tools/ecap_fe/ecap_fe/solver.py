@@ -13,7 +13,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from skfem import (Basis, ElementTriP1, ElementTriP2, ElementVector,
+from skfem import (Basis, FacetBasis, ElementTriP1, ElementTriP2, ElementVector,
                    BilinearForm, LinearForm, asm)
 from skfem.helpers import sym_grad, ddot, div
 
@@ -26,6 +26,21 @@ def _a_tangent(u, v, w):
     DuD = w['d11'] * Du[0, 0] + 2.0 * w['d12'] * Du[0, 1] + w['d22'] * Du[1, 1]
     DvD = w['d11'] * Dv[0, 0] + 2.0 * w['d12'] * Dv[0, 1] + w['d22'] * Dv[1, 1]
     return 2.0 * w['mu'] * (ddot(Du, Dv) - w['beta'] * (2.0 / 3.0) * DuD * DvD / w['e2'])
+
+
+@BilinearForm
+def _fric_tangent(u, v, w):
+    t0, t1 = -w.n[1], w.n[0]
+    ut = u[0] * t0 + u[1] * t1
+    vt = v[0] * t0 + v[1] * t1
+    return w['mk'] * w['vr2'] / (w['vt'] ** 2 + w['vr2']) ** 1.5 * ut * vt
+
+
+@LinearForm
+def _fric_force(v, w):
+    t0, t1 = -w.n[1], w.n[0]
+    vt = v[0] * t0 + v[1] * t1
+    return w['mk'] * w['vt'] / np.sqrt(w['vt'] ** 2 + w['vr2']) * vt
 
 
 @BilinearForm
@@ -83,7 +98,12 @@ class Material:
 
 class ECAPSolver:
     def __init__(self, mesh, geom, core, can=None, can_thickness=0.0, V=1.0,
-                 er_rel=1e-2, intorder=4, verbose=True):
+                 er_rel=1e-2, intorder=4, verbose=True, friction_m=0.0, vr_rel=1e-3):
+        """friction_m: Tresca friction factor m on all die walls (tau = m k of the
+        material at the wall, k = sigma_Y/sqrt(3)), regularised as
+        m k v_t/sqrt(v_t^2 + v_r^2), v_r = vr_rel V.  0 = frictionless (default)."""
+        self.friction_m = float(friction_m)
+        self.vr = vr_rel * V
         self.mesh = mesh
         self.geom = geom
         self.core = core
@@ -100,6 +120,7 @@ class ECAPSolver:
         self.b2 = self.bv.with_element(ElementTriP2())
         self.ix, self.iy = self.bv.split_indices()
         self._setup_bc()
+        self._setup_friction(intorder)
         self.B = asm(_b_div, self.bv, self.bp).tocsr()
         self.Lap2 = asm(_lap, self.b2).tocsr()
         self.Lap1 = None
@@ -203,6 +224,44 @@ class ECAPSolver:
         self._p1_inlet = np.array([i for i in range(self.mesh.p.shape[1])
                                    if abs(self.mesh.p[1, i] - self.geom.y_in) < 1e-7 * self.W])
 
+    def _setup_friction(self, intorder):
+        self.fb = None
+        if self.friction_m <= 0:
+            return
+        bf = self.mesh.boundary_facets()
+        mid = self.mesh.p[:, self.mesh.facets[:, bf]].mean(axis=1)
+        segs = self._classify(mid)
+        wall = np.array([any(q[1] == 'wall' for q in sg) for sg in segs])
+        outer = np.array([any(q[0] in ('entry_outer', 'exit_outer', 'outer_arc') for q in sg)
+                          for sg in segs])
+        self.fric_facets = bf[wall]
+        self.fb = FacetBasis(self.mesh, ElementVector(ElementTriP2()), facets=self.fric_facets,
+                             intorder=intorder)
+        self.fb1 = self.fb.with_element(ElementTriP1())
+        self.fric_outer = outer[wall]
+
+    def _fric_mk(self):
+        """m k at the wall facet quadrature points (wall material = outer/inner layer)."""
+        eps = np.maximum(self.fb1.interpolate(self.eps_nodal).value, 0.0)
+        mat = self.can if (self.can is not None and self.t > 0) else self.core
+        return self.friction_m * mat.sy(eps) / np.sqrt(3.0)
+
+    def _fric_vt(self, u):
+        val = self.fb.interpolate(u).value
+        n = self.fb.normals
+        return val[0] * (-n[1]) + val[1] * n[0]
+
+    def friction_terms(self, u, want_K=False):
+        if self.fb is None:
+            return 0.0, 0.0, None
+        mk = self._fric_mk()
+        vt = self._fric_vt(u)
+        vr2 = self.vr ** 2
+        Pi = np.sum(mk * np.sqrt(vt ** 2 + vr2) * self.fb.dx)
+        F = asm(_fric_force, self.fb, mk=mk, vt=vt, vr2=vr2)
+        K = asm(_fric_tangent, self.fb, mk=mk, vt=vt, vr2=vr2) if want_K else None
+        return Pi, F, K
+
     # ------------------------------------------------------------------ kinematics
     def rates(self, u):
         g = self.bv.interpolate(u).grad
@@ -277,24 +336,33 @@ class ECAPSolver:
         e = np.sqrt(e2)
         mu = sy / (3.0 * e)
         K = asm(_a_tangent, self.bv, mu=mu, d11=d11, d12=d12, d22=d22, e2=e2, beta=beta)
+        if self.fb is not None:
+            K = K + self.friction_terms(u, want_K=True)[2]
         return K, mu
 
     def dissipation(self, u, sy, er):
         d11, d12, d22, DD = self.rates(u)
         e = np.sqrt(2.0 / 3.0 * DD + er ** 2)
-        return np.sum(sy * e * self.bv.dx)
+        return np.sum(sy * e * self.bv.dx) + (self.friction_terms(u)[0] if self.fb is not None else 0.0)
 
     def power(self, u, sy, er):
         """Plastic power int sigma':D dA (equals punch force x V for frictionless walls)."""
         d11, d12, d22, DD = self.rates(u)
         e = np.sqrt(2.0 / 3.0 * DD + er ** 2)
-        return np.sum(sy * (2.0 / 3.0) * DD / e * self.bv.dx)
+        Pf = 0.0
+        if self.fb is not None:
+            vt = self._fric_vt(u)
+            Pf = np.sum(self._fric_mk() * vt ** 2 / np.sqrt(vt ** 2 + self.vr ** 2) * self.fb.dx)
+        return np.sum(sy * (2.0 / 3.0) * DD / e * self.bv.dx) + Pf
 
     def internal_force(self, u, sy, er):
         d11, d12, d22, DD = self.rates(u)
         e = np.sqrt(2.0 / 3.0 * DD + er ** 2)
         A = asm(_a_secant, self.bv, mu=sy / (3.0 * e))
-        return A @ u
+        F = A @ u
+        if self.fb is not None:
+            F = F + self.friction_terms(u)[1]
+        return F
 
     def _saddle_solve(self, K, rhs_u, rhs_p):
         T = self.T
@@ -310,33 +378,63 @@ class ECAPSolver:
         a, p = self._saddle_solve(K, -self.T.T @ (K @ self.uD), self.B @ self.uD)
         return self.T @ a + self.uD, p
 
+    def _direction(self, u, sy, er, beta):
+        K, mu = self._assemble(u, sy, er, beta=beta)
+        F = self.internal_force(u, sy, er)
+        try:
+            a, pn = self._saddle_solve(K, -self.T.T @ F, self.B @ u)
+        except RuntimeError:
+            return None, None, F
+        du = self.T @ a
+        if not (np.all(np.isfinite(du)) and np.all(np.isfinite(pn))):
+            return None, None, F
+        return du, pn, F
+
+    def _safe_pi(self, u, sy, er):
+        with np.errstate(all='ignore'):
+            v = self.dissipation(u, sy, er)
+        return v if np.isfinite(v) else 1e300
+
+    def _line_search(self, u, du, F, sy, er):
+        """Full step if it decreases Pi (or changes it only at round-off level), else an
+        exact line search on the convex function Pi(u + alpha du), alpha in [0, 1]."""
+        from scipy.optimize import minimize_scalar
+        Pi0 = self._safe_pi(u, sy, er)
+        Pi1 = self._safe_pi(u + du, sy, er)
+        slope = F @ du
+        if Pi1 <= Pi0 + 1e-4 * slope or (Pi1 - Pi0) <= 1e-12 * abs(Pi0):
+            return 1.0, Pi1, Pi0
+        r = minimize_scalar(lambda a: self._safe_pi(u + a * du, sy, er),
+                            bounds=(0.0, 1.0), method='bounded', options=dict(xatol=1e-3))
+        return float(r.x), float(r.fun), Pi0
+
     def newton(self, u, p, sy, er, tol=1e-5, maxit=40):
+        """Damped Newton (tangent with beta = newton_beta); falls back to a Picard
+        (secant, beta = 0) direction if the Newton system is singular or its step does
+        not decrease Pi.  Converged when ||du||_2/||u||_2 < tol."""
         it = 0
         hist = []
+        self.newton_last = dict(full_step=np.inf, l2_step=np.inf, alpha=0.0, its=0, picard=0)
+        npic = 0
         for it in range(1, maxit + 1):
-            K, mu = self._assemble(u, sy, er, beta=self.newton_beta)
-            F = self.internal_force(u, sy, er)
-            a, pn = self._saddle_solve(K, -self.T.T @ F, self.B @ u)
-            du = self.T @ a
-            Pi0 = self.dissipation(u, sy, er)
-            Pi1 = self.dissipation(u + du, sy, er)
-            slope = F @ du
-            if Pi1 <= Pi0 + 1e-4 * slope or (Pi1 - Pi0) <= 1e-12 * abs(Pi0):
-                alpha = 1.0
-            else:
-                # exact line search on the convex function Pi(u + alpha du)
-                from scipy.optimize import minimize_scalar
-                r = minimize_scalar(lambda a: self.dissipation(u + a * du, sy, er),
-                                    bounds=(0.0, 1.0), method='bounded',
-                                    options=dict(xatol=1e-3))
-                alpha = float(r.x)
+            du, pn, F = self._direction(u, sy, er, self.newton_beta)
+            alpha = 0.0
+            if du is not None:
+                alpha, Pi1, Pi0 = self._line_search(u, du, F, sy, er)
+            l2_full = np.linalg.norm(du) / max(np.linalg.norm(u), 1e-300) if du is not None else np.inf
+            if (du is None or (Pi1 >= Pi0 and alpha < 1e-3)) and l2_full > tol:
+                npic += 1
+                du, pn, F = self._direction(u, sy, er, 0.0)
+                if du is None:
+                    break
+                alpha, Pi1, Pi0 = self._line_search(u, du, F, sy, er)
             u = u + alpha * du
             p = pn
-            step = alpha * np.abs(du).max() / self.V
-            hist.append((it, alpha, step))
             full = np.abs(du).max() / self.V
             l2 = np.linalg.norm(du) / max(np.linalg.norm(u), 1e-300)
-            self.newton_last = dict(full_step=float(full), l2_step=float(l2), alpha=float(alpha), its=it)
+            hist.append((it, alpha, alpha * full))
+            self.newton_last = dict(full_step=float(full), l2_step=float(l2), alpha=float(alpha),
+                                    its=it, picard=npic)
             # converged: relative L2 Newton step below tol (the max-norm step has a
             # round-off floor ~1e-6 V set by the sparse direct solver near the corners)
             if l2 < tol:
@@ -344,6 +442,7 @@ class ECAPSolver:
                 break
         else:
             self.newton_last['converged'] = False
+        self.newton_last.setdefault('converged', False)
         return u, p, it, hist
 
     def residual(self, u, p, sy, er):
@@ -371,8 +470,11 @@ class ECAPSolver:
         converged = False
         pp_old = None
         needs_outer = (self.can is not None) or self.core.hardening
+        # intermediate outer iterations use a looser Newton tolerance; the final flow
+        # solve (below) is always done to newton_tol
+        tol_it = 1e-4 if needs_outer else newton_tol
         for outer in range(1, max_outer + 1):
-            u, p, it, nh = self.newton(u, p, sy, er, tol=newton_tol, maxit=newton_maxit)
+            u, p, it, nh = self.newton(u, p, sy, er, tol=tol_it, maxit=newton_maxit)
             newton_its += it
             newton_conv = self.newton_last['converged']
             pp = self.punch_pressure(u, p, sy, er)
@@ -405,13 +507,14 @@ class ECAPSolver:
                 break
             sy = sy_new
             pp_old = pp
-        # final consistent solve with the last sy is already done if converged (dsy small)
-        if not converged:
-            # last flow solve with the latest material/strain field
-            u, p, it, nh = self.newton(u, p, sy, er, tol=newton_tol, maxit=newton_maxit)
+        if needs_outer:
+            # final tight flow solve: with the converged sigma_Y field, or (not converged)
+            # with the latest material/strain field
+            sy_final = sy_solved if converged else sy
+            u, p, it, nh = self.newton(u, p, sy_final, er, tol=newton_tol, maxit=newton_maxit)
             newton_its += it
             newton_conv = self.newton_last['converged']
-            sy_solved = sy
+            sy_solved = sy_final
         sy = sy_solved  # the sigma_Y field the final velocity field was solved with
         res, r = self.residual(u, p, sy, er)
         self.u, self.p, self.sy = u, p, sy
