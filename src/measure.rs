@@ -265,7 +265,7 @@ fn shear_plane_sample(
 fn shear_plane_finish(d: &[(f64, f64)], names: Option<&[String]>) -> Option<Value> {
     let names = names?;
     let per = names.len() * PLANE_Q;
-    if d.is_empty() || per == 0 || d.len() % per != 0 {
+    if d.is_empty() || per == 0 || !d.len().is_multiple_of(per) {
         return None;
     }
     let samples: Vec<&[(f64, f64)]> = d.chunks(per).collect();
