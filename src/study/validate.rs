@@ -29,7 +29,7 @@ pub struct ValidateArgs {
     /// Directory of the runs (default: out/validate or out/validate-quick).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// The report (default: docs/verification.md; with --quick OUT/verification.md). Its
+    /// The report (default: docs/verification.md; with --quick or --only OUT/verification.md). Its
     /// figures go to a directory beside it, named after it.
     #[arg(long)]
     pub doc: Option<PathBuf>,
@@ -40,7 +40,9 @@ pub struct ValidateArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Only these cases (flyer, plate, segal, fe_can, al_can, mg_bare; repeatable).
+    /// Only these cases (flyer, plate, segal, fe_can, al_can, mg_bare, noise_1, noise_0.5,
+    /// noise_0.25, or noise for the three; repeatable). The report then goes to
+    /// OUT/verification.md unless --doc is given, and the README is left alone.
     #[arg(long)]
     pub only: Vec<String>,
     /// No progress.
@@ -207,6 +209,7 @@ const CASES: &[Case] = &[
 const NOISE_BARS: (f64, f64, f64) = (0.01, 0.03, 0.02);
 
 /// One line of the report: a result beside its reference.
+#[derive(Clone)]
 struct Check {
     case: &'static str,
     what: String,
@@ -735,8 +738,10 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
             (false, false) => "out/validate",
         })
     });
+    // A quick or partial run does not overwrite the shipped report or the README's table.
+    let partial = a.quick || !a.only.is_empty();
     let doc = a.doc.clone().unwrap_or_else(|| {
-        if a.quick {
+        if partial {
             out.join("verification.md")
         } else {
             PathBuf::from("docs/verification.md")
@@ -874,14 +879,25 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     let readme = a
         .readme
         .clone()
-        .or_else(|| (!a.quick).then(|| PathBuf::from("README.md")));
+        .or_else(|| (!partial).then(|| PathBuf::from("README.md")));
     if let Some(r) = readme
         && let Ok(old) = std::fs::read_to_string(&r)
     {
         let (open, close) = ("<!-- validate -->", "<!-- /validate -->");
         match (old.find(open), old.find(close)) {
             (Some(i), Some(j)) if i < j => {
-                let new = format!("{}{open}\n{}{}", &old[..i], summary_table(&cs), &old[j..]);
+                // The README keeps the noise floor at the paper's dx only.
+                let short: Vec<Check> = cs
+                    .iter()
+                    .filter(|c| !c.case.starts_with("noise_") || c.case == "noise_0.25")
+                    .cloned()
+                    .collect();
+                let new = format!(
+                    "{}{open}\n{}{}",
+                    &old[..i],
+                    summary_table(&short),
+                    &old[j..]
+                );
                 std::fs::write(&r, new).with_context(|| format!("cannot write {}", r.display()))?;
                 println!("{}", r.display());
             }

@@ -114,7 +114,8 @@ class ECAPSolver:
         self.er_target = er_rel * self.V / self.W
         self.verbose = verbose
         self.newton_beta = 1.0
-        self.relax = 0.5
+        self.relax = 0.5      # under-relaxation of the material map psi
+        self.relax_eps = 0.5  # strain field (hardening), same under-relaxation
         self.bv = Basis(mesh, ElementVector(ElementTriP2()), intorder=intorder)
         self.bp = self.bv.with_element(ElementTriP1())
         self.b2 = self.bv.with_element(ElementTriP2())
@@ -486,7 +487,8 @@ class ECAPSolver:
                 self.psi = (1 - om) * self.psi + om * self.update_psi(u)
             eps_old = self.eps_qp.copy()
             self.update_strain(u)
-            self.eps_qp = (1 - om) * eps_old + om * self.eps_qp
+            oe = 1.0 if outer == 1 else self.relax_eps
+            self.eps_qp = (1 - oe) * eps_old + oe * self.eps_qp
             sy_new = self.sigma_y_qp()
             dsy = np.sum(np.abs(sy_new - sy) * self.bv.dx) / np.sum(sy * self.bv.dx)
             dpp = abs(pp - pp_old) / abs(pp) if pp_old is not None else np.inf

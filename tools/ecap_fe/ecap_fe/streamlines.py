@@ -9,8 +9,28 @@ class Probe:
         self.s = solver
         self.finder2 = solver.mesh.element_finder(mapping=solver.b2.mapping)
 
+    def find(self, X):
+        """Element containing each point; points on edges / round-off outside are
+        retried with tiny perturbations."""
+        try:
+            return self.finder2(*X)
+        except ValueError:
+            pass
+        d = 1e-7 * self.s.W
+        cells = np.empty(X.shape[1], dtype=np.int64)
+        for i in range(X.shape[1]):
+            for dx, dy in ((0, 0), (d, 0), (0, d), (-d, 0), (0, -d), (d, d), (-d, -d), (d, -d), (-d, d)):
+                try:
+                    cells[i] = self.finder2(np.array([X[0, i] + dx]), np.array([X[1, i] + dy]))[0]
+                    break
+                except ValueError:
+                    continue
+            else:
+                raise ValueError(f"point {X[:, i]} outside the mesh")
+        return cells
+
     def _eval(self, basis, X, coef, grad=False):
-        cells = self.finder2(*X)
+        cells = self.find(X)
         pts = basis.mapping.invF(X[:, :, np.newaxis], tind=cells)
         val = np.zeros(X.shape[1])
         gx = np.zeros(X.shape[1])
