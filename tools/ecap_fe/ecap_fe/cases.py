@@ -51,14 +51,18 @@ def make_mesh(geom, mesh="coarse"):
     return m, dict(n_cross=n, corner_levels=lev, corner_radius_h=rad)
 
 
-def force_balance(core, can, t, W):
-    """sigma_m on the shear plane = -sum(l_i/L) k_i with k = sigma_Y/sqrt(3) (pp values)."""
+def force_balance(core, can, t, W, phi=90.0):
+    """Exit-block force balance along the exit direction (frictionless walls, free exit,
+    pure shear tau = k on the straight plane O-C, sigma_n = sigma_m there):
+    sigma_m = -cot(phi/2) * sum(l_i/L) k_i, k = sigma_Y/sqrt(3) (pp values).
+    For phi = 90 deg: -sum(l_i/L) k_i."""
+    c = 1.0 / np.tan(np.radians(phi) / 2.0)
     kc = core.pp / np.sqrt(3)
     if can is None or t <= 0:
-        return -kc
+        return -c * kc
     kk = can.pp / np.sqrt(3)
     f = 2 * t / W
-    return -(f * kk + (1 - f) * kc)
+    return -c * (f * kk + (1 - f) * kc)
 
 
 def iwahashi_strain(phi_deg, psi_deg):
@@ -88,7 +92,7 @@ def run_case(name, mesh="coarse", can_thickness=0.001, phi=90.0, er_rel=1e-2,
     spl = shear_plane_line(s)
     lines, nsteps = trace_streamlines(s, n_lines=n_lines)
     thirds = aggregate_thirds(lines, W)
-    fb = force_balance(core, can, t, W)
+    fb = force_balance(core, can, t, W, phi)
     res = dict(
         case=name, phi_deg=phi, psi_arc_deg=psi_arc, friction_tresca_m=friction_m, can_thickness=t, W=W, V=s.V,
         geometry=dict(y_in=geom.y_in, L_out=geom.L_out, outer_corner=list(map(float, geom.C)),
