@@ -341,6 +341,24 @@ impl DamageCoupling {
     }
 }
 
+/// How walls and the punch act on the material (`numerics.wall_model`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WallModel {
+    /// Penalty springs from the boundary particles ([`crate::systems::wall_contact`]), the
+    /// walls outside the SPH sums.
+    #[default]
+    Penalty,
+    /// Ghost (mirror) particles: every particle near a wall gets an image reflected across
+    /// it, which enters the density, strain-rate, momentum and energy sums of the particles
+    /// near the wall (free slip; [`crate::systems::ghost`]). The penalty and the wall guard
+    /// stay as a safety net (`ghost_wall_range_over_dx`). Not with `gradient_correction`.
+    /// An image enters only the sums of its source's body (with a bonded interface too).
+    Ghost,
+}
+
+/// The default of [`Numerics::ghost_wall_range_over_dx`].
+pub const GHOST_WALL_RANGE_OVER_DX: f64 = 0.25;
+
 /// Numerical parameters.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -378,6 +396,24 @@ pub struct Numerics {
     /// beyond its outer particle centres, so contact starts at dx/2 from the wall surface.
     #[serde(default = "d_half")]
     pub wall_range_over_dx: f64,
+    /// How walls and the punch act: [`WallModel::Penalty`] (default) or
+    /// [`WallModel::Ghost`].
+    #[serde(default)]
+    pub wall_model: WallModel,
+    /// With `wall_model = Ghost`, the range of the penalty that stays as a safety net, as a
+    /// fraction of dx (default [`GHOST_WALL_RANGE_OVER_DX`] = 0.25: it acts only on a
+    /// particle that came within half its spacing of the wall). At dx/2 the penalty pushes
+    /// a wall row that is compressed along the wall's normal (a block pre-compressed by
+    /// 10⁻³ in a ghost box: wall row σ_yy 3.5 % below the interior's, against 0.0 % at dx/4,
+    /// `tests/ghost_walls.rs`). The punch still starts `wall_range_over_dx`·dx above the
+    /// specimen.
+    #[serde(default)]
+    pub ghost_wall_range_over_dx: Option<f64>,
+    /// With `wall_model = Ghost`, the walls only push (default): an image pair whose
+    /// normal stress across the wall is tensile leaves the sums, so the material can leave a
+    /// wall. `false`: a bilateral (sticking) mirror wall.
+    #[serde(default = "d_true")]
+    pub ghost_unilateral: bool,
     /// Coulomb friction coefficient µ between every body and the walls and punch (0, the
     /// default: frictionless, as in the paper). Each wall contact then also pushes against
     /// the particle's sliding velocity relative to the wall with µ times its normal force,
@@ -995,6 +1031,15 @@ fn check_numerics(n: &Numerics) -> Result<(), Invalid> {
         n.gradient_correction,
         "false with numerics.body_interface = Bonded",
     )?;
+    ensure(
+        !(n.wall_model == WallModel::Ghost && n.gradient_correction),
+        "numerics.gradient_correction",
+        n.gradient_correction,
+        "false with numerics.wall_model = Ghost",
+    )?;
+    if let Some(r) = n.ghost_wall_range_over_dx {
+        range("numerics.ghost_wall_range_over_dx", r, 0.05, 2.0, true)?;
+    }
     for (field, v, lo, hi, incl_lo) in [
         ("numerics.wall_penalty", n.wall_penalty, 0.0, 100.0, false),
         ("numerics.debris_damping", n.debris_damping, 0.0, 2.0, true),

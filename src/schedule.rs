@@ -146,6 +146,12 @@ mod steps {
         reorder::reorder.before(neighbors::neighbors)
     );
     step!(NEIGHBORS, "neighbors", Neighbors, neighbors::neighbors);
+    step!(
+        GHOST_IMAGES,
+        "ghost_images",
+        Neighbors,
+        ghost::ghost_images.after(neighbors::neighbors)
+    );
     step!(DENSITY, "density", Density, density::density);
     step!(
         STRAIN_RATE,
@@ -158,6 +164,14 @@ mod steps {
         "bonded_rates",
         StrainRate,
         bonded::bonded_rates.after(strain_rate::strain_rate)
+    );
+    step!(
+        GHOST_RATES,
+        "ghost_rates",
+        StrainRate,
+        ghost::ghost_rates
+            .after(strain_rate::strain_rate)
+            .after(bonded::bonded_rates)
     );
     step!(
         CONSTITUTIVE,
@@ -196,6 +210,16 @@ mod steps {
         "bonded_forces",
         Contact,
         bonded::bonded_forces.after(wall_contact::wall_contact)
+    );
+    // After the penalty (which sets the boundaries' force), before the other contacts.
+    step!(
+        GHOST_FORCES,
+        "ghost_forces",
+        Contact,
+        ghost::ghost_forces
+            .after(wall_contact::wall_contact)
+            .before(body_contact::body_contact)
+            .before(bonded::bonded_forces)
     );
     step!(REPULSION, "repulsion", Repulsion, repulsion::repulsion);
     step!(INTEGRATE, "integrate", Integrate, integrate::integrate);
@@ -270,6 +294,20 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         )));
     }
     v.push(NEIGHBORS.core());
+    let has_walls = !sc.boundaries.is_empty() || sc.die.is_some();
+    let ghost = sc.numerics.wall_model == crate::scene::WallModel::Ghost && has_walls;
+    let mut wall_names: Vec<&str> = sc.boundaries.iter().map(|b| b.name.as_str()).collect();
+    if sc.die.is_some() {
+        wall_names.push("die");
+    }
+    if sc.punch.is_some() && sc.die.is_some() {
+        wall_names.push("punch");
+    }
+    if ghost {
+        v.push(GHOST_IMAGES.on(format!(
+            "numerics.wall_model = Ghost: mirror images of the particles within 2h + skin of {wall_names:?}, listed with the Verlet lists"
+        )));
+    }
     v.push(DENSITY.core());
     // Without the gradient correction the density system's pair pass also sums the velocity
     // gradient (one pass for both); the corrected gradient needs its own pass after the
@@ -286,6 +324,11 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         v.push(BONDED_RATES.on(format!(
             "numerics.body_interface = Bonded: bodies {names:?} are one continuum (velocity gradient and continuity across them)"
         )));
+    }
+    if ghost {
+        v.push(GHOST_RATES.on(
+            "numerics.wall_model = Ghost: the images' terms of the continuity equation and the velocity gradient",
+        ));
     }
     v.push(CONSTITUTIVE.core());
     v.push(MOMENTUM.core());
@@ -334,6 +377,16 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
         if sc.punch.is_some() {
             names.push("punch");
         }
+        let safety = if ghost {
+            format!(
+                " (with the ghost walls: a safety net of range {} dx)",
+                sc.numerics
+                    .ghost_wall_range_over_dx
+                    .unwrap_or(crate::scene::GHOST_WALL_RANGE_OVER_DX)
+            )
+        } else {
+            String::new()
+        };
         v.push(WALL_CONTACT.on(if sc.numerics.wall_friction > 0.0 {
             format!(
                 "boundaries {names:?}, with Coulomb friction µ = {}",
@@ -341,7 +394,12 @@ pub fn plan(ls: &LoadedScene) -> SchedulePlan {
             )
         } else {
             format!("boundaries {names:?}")
-        }));
+        } + &safety));
+    }
+    if ghost {
+        v.push(GHOST_FORCES.on(
+            "numerics.wall_model = Ghost: the images' terms of momentum and energy (viscosity, artificial stress), the walls' reaction",
+        ));
     }
     if bonded {
         v.push(

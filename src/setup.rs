@@ -4,6 +4,7 @@ use crate::components::*;
 use crate::kernel::CubicSpline;
 use crate::resources::*;
 use crate::scene::{InitialVelocity, LoadedScene};
+use crate::systems::ghost::{WallSeg, join_smooth};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
@@ -67,7 +68,10 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
     let mut world = World::new();
     let table = material_table(ls);
     let (bodies, body_x) = spawn_bodies(&mut world, ls, &table);
-    let mut walls = Walls::default();
+    let mut walls = Walls {
+        ghost_reach: 2.0 * ls.scene.numerics.h_over_dx * dx + ls.scene.numerics.skin_over_dx * dx,
+        ..Walls::default()
+    };
     walls.add_boundaries(ls, dx);
     let die = walls.add_die(ls, dx);
     if let (Some(p), Some(g)) = (&ls.scene.punch, &die) {
@@ -87,6 +91,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
             body_x,
             wall_x,
             die,
+            ghost: walls.ghost,
         },
     );
     world
@@ -153,6 +158,10 @@ fn spawn_bodies(
 struct Walls {
     info: Boundaries,
     particles: Vec<BoundaryParticle>,
+    /// The wall surfaces as the ghost walls read them ([`crate::systems::ghost`]).
+    ghost: Vec<crate::systems::ghost::WallSeg>,
+    /// 2h + skin: how far past a smooth joint a ghost image's source may project.
+    ghost_reach: f64,
 }
 
 impl Walls {
@@ -185,6 +194,17 @@ impl Walls {
     fn add_boundaries(&mut self, ls: &LoadedScene, dx: f64) {
         for bd in &ls.scene.boundaries {
             let k = self.open(&bd.name, None);
+            let mut chain: Vec<WallSeg> = bd
+                .segments
+                .iter()
+                .map(|(a, b)| {
+                    let (a, b) = (DVec2::new(a.0, a.1), DVec2::new(b.0, b.1));
+                    let d = (b - a).normalize();
+                    WallSeg::new(a, b, DVec2::new(-d.y, d.x), k)
+                })
+                .collect();
+            join_smooth(&mut chain, self.ghost_reach);
+            self.ghost.extend(chain);
             for (a, b) in &bd.segments {
                 for (p, n) in
                     segment_particles(DVec2::new(a.0, a.1), DVec2::new(b.0, b.1), dx, bd.layers)
@@ -202,6 +222,25 @@ impl Walls {
         let k = self.open("die", None);
         for w in &g.particles {
             self.push(k, w.position, w.normal);
+        }
+        // The wall surfaces: the inner wall has the material on its right, the outer wall on
+        // its left (src/die/mod.rs).
+        for (wi, line) in g.walls.iter().enumerate() {
+            let side = if wi == crate::die::INNER_WALL {
+                -1.0
+            } else {
+                1.0
+            };
+            let mut chain: Vec<WallSeg> = line
+                .windows(2)
+                .filter(|p| p[0].distance(p[1]) > 1e-12)
+                .map(|p| {
+                    let d = (p[1] - p[0]).normalize();
+                    WallSeg::new(p[0], p[1], side * DVec2::new(-d.y, d.x), k)
+                })
+                .collect();
+            join_smooth(&mut chain, self.ghost_reach);
+            self.ghost.extend(chain);
         }
         Some(g)
     }
@@ -227,6 +266,13 @@ impl Walls {
         // Material below: walk from the inner wall (x = 0) to the outer wall (x = −W), a
         // quarter spacing clear of each wall.
         let (lo, hi) = g.entry_rect();
+        // The punch face for the ghost walls: the line of its first row, across the channel.
+        self.ghost.push(WallSeg::new(
+            DVec2::new(hi.x, y),
+            DVec2::new(lo.x, y),
+            DVec2::new(0.0, -1.0),
+            k,
+        ));
         let a = DVec2::new(hi.x - 0.25 * dx, y);
         let b = DVec2::new(lo.x + 0.25 * dx, y);
         for (pos, n) in segment_particles(a, b, dx, p.layers) {
@@ -243,6 +289,7 @@ struct Layout {
     body_x: Vec<DVec2>,
     wall_x: Vec<DVec2>,
     die: Option<crate::die::DieGeometry>,
+    ghost: Vec<WallSeg>,
 }
 
 /// The domain, the tracked points, the configuration and every resource the systems read.
@@ -278,6 +325,12 @@ fn insert_resources(world: &mut World, ls: &LoadedScene, time_scale: f64, l: Lay
     world.init_resource::<crate::systems::momentum::MomentumRecords>();
     world.init_resource::<crate::systems::damage::DamageLog>();
     world.init_resource::<crate::systems::damage_state::DamageState>();
+    if nm.wall_model == crate::scene::WallModel::Ghost {
+        world.insert_resource(crate::systems::ghost::GhostWalls::new(
+            l.ghost,
+            nm.ghost_unilateral,
+        ));
+    }
     if let Some(g) = l.die {
         world.insert_resource(Die(g));
         world.insert_resource(crate::systems::wall_guard::WallGuard::default());
@@ -314,7 +367,12 @@ fn sim_config(ls: &LoadedScene, kernel: CubicSpline, time_scale: f64) -> SimConf
         w_dx: kernel.w(dx),
         skin: nm.skin_over_dx * dx,
         wall_penalty: nm.wall_penalty,
-        wall_range: nm.wall_range_over_dx * dx,
+        wall_range: match nm.wall_model {
+            crate::scene::WallModel::Ghost => nm
+                .ghost_wall_range_over_dx
+                .unwrap_or(crate::scene::GHOST_WALL_RANGE_OVER_DX),
+            crate::scene::WallModel::Penalty => nm.wall_range_over_dx,
+        } * dx,
         wall_friction: nm.wall_friction,
         body_friction: nm.body_friction,
         time_scale,

@@ -8,6 +8,7 @@ pub mod damage;
 pub mod damage_state;
 pub mod density;
 pub mod diagnostics;
+pub mod ghost;
 pub mod integrate;
 pub mod lanes;
 pub mod momentum;
