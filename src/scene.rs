@@ -414,6 +414,11 @@ pub struct Numerics {
     /// wall. `false`: a bilateral (sticking) mirror wall.
     #[serde(default = "d_true")]
     pub ghost_unilateral: bool,
+    /// With `wall_model = Ghost`, the length over which the image pairs fade in from a
+    /// re-entrant die corner (the inner corner), as a multiple of dx (0, the default: none;
+    /// a particle that rounds the corner then meets the images of the wall ahead at once).
+    #[serde(default)]
+    pub ghost_corner_taper_over_dx: f64,
     /// Coulomb friction coefficient µ between every body and the walls and punch (0, the
     /// default: frictionless, as in the paper). Each wall contact then also pushes against
     /// the particle's sliding velocity relative to the wall with µ times its normal force,
@@ -1040,6 +1045,13 @@ fn check_numerics(n: &Numerics) -> Result<(), Invalid> {
     if let Some(r) = n.ghost_wall_range_over_dx {
         range("numerics.ghost_wall_range_over_dx", r, 0.05, 2.0, true)?;
     }
+    range(
+        "numerics.ghost_corner_taper_over_dx",
+        n.ghost_corner_taper_over_dx,
+        0.0,
+        20.0,
+        true,
+    )?;
     for (field, v, lo, hi, incl_lo) in [
         ("numerics.wall_penalty", n.wall_penalty, 0.0, 100.0, false),
         ("numerics.debris_damping", n.debris_damping, 0.0, 2.0, true),

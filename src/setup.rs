@@ -4,7 +4,7 @@ use crate::components::*;
 use crate::kernel::CubicSpline;
 use crate::resources::*;
 use crate::scene::{InitialVelocity, LoadedScene};
-use crate::systems::ghost::{WallSeg, join_smooth};
+use crate::systems::ghost::{WallSeg, join_smooth, taper_reentrant};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
@@ -70,6 +70,7 @@ pub fn build_world(ls: &LoadedScene, time_scale: f64) -> World {
     let (bodies, body_x) = spawn_bodies(&mut world, ls, &table);
     let mut walls = Walls {
         ghost_reach: 2.0 * ls.scene.numerics.h_over_dx * dx + ls.scene.numerics.skin_over_dx * dx,
+        ghost_taper: ls.scene.numerics.ghost_corner_taper_over_dx * dx,
         ..Walls::default()
     };
     walls.add_boundaries(ls, dx);
@@ -162,6 +163,8 @@ struct Walls {
     ghost: Vec<crate::systems::ghost::WallSeg>,
     /// 2h + skin: how far past a smooth joint a ghost image's source may project.
     ghost_reach: f64,
+    /// Fade-in length of the image pairs at a re-entrant die corner, m (0: none).
+    ghost_taper: f64,
 }
 
 impl Walls {
@@ -240,6 +243,9 @@ impl Walls {
                 })
                 .collect();
             join_smooth(&mut chain, self.ghost_reach);
+            if self.ghost_taper > 0.0 {
+                taper_reentrant(&mut chain, self.ghost_taper);
+            }
             self.ghost.extend(chain);
         }
         Some(g)

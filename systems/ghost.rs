@@ -96,6 +96,10 @@ pub struct WallSeg {
     /// How far a source may project past the start (past the end), m: 2h + skin where the
     /// previous (next) segment joins smoothly, 0 at a sharp corner or an open end.
     pub ext: [f64; 2],
+    /// Length over which the image pairs fade in from the start (the end), m: a sharp joint
+    /// that turns away from the material (a re-entrant corner) with
+    /// `numerics.ghost_corner_taper`, else 0.
+    pub taper: [f64; 2],
 }
 
 impl WallSeg {
@@ -107,6 +111,21 @@ impl WallSeg {
             n: n.normalize(),
             boundary,
             ext: [0.0; 2],
+            taper: [0.0; 2],
+        }
+    }
+}
+
+/// Marks the re-entrant sharp joints of a chain (the wall turns away from the material by
+/// more than 30°): image pairs fade in over `len` from them.
+pub fn taper_reentrant(chain: &mut [WallSeg], len: f64) {
+    let cos = SMOOTH_DEG.to_radians().cos();
+    for k in 1..chain.len() {
+        let joined = chain[k - 1].b.distance(chain[k].a) < 1e-9 * (1.0 + chain[k].a.length());
+        let dir = (chain[k].b - chain[k].a).normalize_or_zero();
+        if joined && chain[k - 1].n.dot(chain[k].n) <= cos && dir.dot(chain[k - 1].n) < 0.0 {
+            chain[k - 1].taper[1] = len;
+            chain[k].taper[0] = len;
         }
     }
 }
@@ -252,6 +271,26 @@ impl GhostWalls {
         let (d, t, len) = project(x, a, b, self.segs[s].n);
         let e = self.segs[s].ext;
         (d > -margin && t >= -e[0] - margin && t <= len + e[1] + margin).then_some(d)
+    }
+
+    /// The fade-in weight of `x` on segment s near a re-entrant corner (1 elsewhere): a
+    /// smoothstep of the distance of its projection from the tapered end.
+    #[inline(always)]
+    fn taper(&self, s: usize, x: DVec2) -> f64 {
+        let tp = self.segs[s].taper;
+        if tp == [0.0; 2] {
+            return 1.0;
+        }
+        let (a, b, _) = self.cur[s];
+        let (_, t, len) = project(x, a, b, self.segs[s].n);
+        let mut w = 1.0;
+        for (u, l) in [(t, tp[0]), (len - t, tp[1])] {
+            if l > 0.0 {
+                let q = (u / l).clamp(0.0, 1.0);
+                w *= q * q * (3.0 - 2.0 * q);
+            }
+        }
+        w
     }
 
     /// The reflection across segment s: (Q, c, c_v) with x_g = Q x + c, v_g = Q v + c_v.
@@ -497,7 +536,7 @@ fn image_pairs(
     gw: &GhostWalls,
     kin: &[Kinematics],
     k: crate::kernel::CubicSpline,
-    mut pair: impl FnMut(usize, usize, usize, DVec2, DVec2, f64, f64),
+    mut pair: impl FnMut(usize, usize, usize, DVec2, DVec2, f64, f64, f64),
 ) {
     let r2max = k.support2();
     let (xi, vi) = (kin[i].x, kin[i].v);
@@ -532,7 +571,16 @@ fn image_pairs(
             continue;
         }
         let (w, f) = k.w_and_f(r2);
-        pair(p, g, gw.images[g].src as usize, xig, vi - s.v, w, f);
+        let j = gw.images[g].src as usize;
+        // Symmetric in i and j, as the facing rule.
+        let mut wt = gw.taper(im.s1 as usize, xi) * gw.taper(im.s1 as usize, kin[j].x);
+        if im.s2 != NONE {
+            wt *= gw.taper(im.s2 as usize, xi) * gw.taper(im.s2 as usize, kin[j].x);
+        }
+        if wt == 0.0 {
+            continue;
+        }
+        pair(p, g, j, xig, vi - s.v, w, f, wt);
     }
 }
 
@@ -579,7 +627,7 @@ pub fn ghost_rates(
             let mut l = [0.0; 4];
             let mut div = 0.0;
             let mut flags = Vec::new();
-            image_pairs(i, gwr, kin, k, |p, gi, j, xig, vig, _, f| {
+            image_pairs(i, gwr, kin, k, |p, gi, j, xig, vig, _, f, wt| {
                 // A wall only pushes: a pair whose normal stress (i's and the image's, the
                 // source's reflected) is tensile across the wall leaves the sums, as its
                 // mirror does (the same σ_nn sum).
@@ -594,7 +642,7 @@ pub fn ghost_rates(
                         return;
                     }
                 }
-                let g = xig * f;
+                let g = xig * (f * wt);
                 let m = part[j].mass;
                 let vol = m / den[j].rho;
                 div += m * vig.dot(g);
@@ -671,7 +719,9 @@ pub fn ghost_forces(
         let a = &st[i].art;
         [a[0], a[2], a[2], a[1]]
     };
-    type Row = (DVec2, f64, f64, Vec<(u16, DVec2)>, [f64; 8]);
+    /// Reactions of one row on up to four boundaries (a row meets at most three walls).
+    type React = [(u16, DVec2); 4];
+    type Row = (DVec2, f64, f64, React, [f64; 8]);
     let dbg = std::env::var("ECAP_GHOST_POWER").is_ok();
     let terms: Vec<Option<Row>> = gw
         .rows
@@ -686,14 +736,15 @@ pub fn ghost_forces(
             let mut a = DVec2::ZERO;
             let mut de = 0.0;
             let mut de_art = 0.0;
-            let mut react: Vec<(u16, DVec2)> = Vec::new();
+            let mut react: React = [(u16::MAX, DVec2::ZERO); 4];
             let mut pw = [0.0; 8];
-            image_pairs(i, &gw, kin, k, |p, g, j, xig, vig, w, f| {
+            image_pairs(i, &gw, kin, k, |p, g, j, xig, vig, w, f, wt| {
                 if gw.on.get(p) == Some(&false) {
                     return;
                 }
                 let gs = &gw.state[g];
-                let grad = xig * f;
+                // The fade-in weight scales the kernel gradient of the pair.
+                let grad = xig * (f * wt);
                 let sj = conj(&gs.q, &s_of(j));
                 let mut s = [0.0; 4];
                 for c in 0..4 {
@@ -756,10 +807,12 @@ pub fn ghost_forces(
                     pw[6] += pm * ag.dot(vw);
                     pw[7] += pm * ag.dot(vrel);
                 }
-                match react.iter_mut().find(|(b, _)| *b == gs.boundary) {
-                    Some((_, f)) => *f -= part[i].mass * ag,
-                    None => react.push((gs.boundary, -part[i].mass * ag)),
-                }
+                let slot = react
+                    .iter()
+                    .position(|(b, _)| *b == gs.boundary || *b == u16::MAX)
+                    .expect("a row meets at most four boundaries");
+                react[slot].0 = gs.boundary;
+                react[slot].1 -= part[i].mass * ag;
             });
             Some((a, de, de_art, react, pw))
         })
@@ -780,7 +833,9 @@ pub fn ghost_forces(
             en[i].de_art += de_art;
             power += part[i].mass * de_art;
             for (b, f) in react {
-                forces[b as usize] += f;
+                if b != u16::MAX {
+                    forces[b as usize] += f;
+                }
             }
         }
     }
