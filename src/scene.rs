@@ -1023,6 +1023,15 @@ fn check_rect(field: &str, r: &Rect) -> Result<(), Invalid> {
 /// boundaries, die and punch, probes, measurements.
 fn validate(scene: &Scene) -> Result<BTreeMap<String, MaterialSpec>, Invalid> {
     check_numerics(&scene.numerics)?;
+    // Ghost walls keep a row's reactions in four slots (systems/ghost.rs).
+    let walls =
+        scene.boundaries.len() + scene.die.is_some() as usize + scene.punch.is_some() as usize;
+    ensure(
+        scene.numerics.wall_model != WallModel::Ghost || walls <= 4,
+        "numerics.wall_model",
+        format!("Ghost with {walls} boundaries (boundaries, die and punch)"),
+        "Ghost with at most 4 boundaries, or Penalty",
+    )?;
     range("run.end_time", scene.run.end_time, 0.0, 1e6, false)?;
     if let Some(k) = scene.run.max_energy_created {
         range("run.max_energy_created", k, 0.0, 1e6, false)?;
