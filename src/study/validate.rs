@@ -564,6 +564,25 @@ fn noise_table(done: &[Done]) -> String {
         "| dx (mm) | command | particles | wall s | floor third: median / p90 / p99 / max | middle | inner-corner third | all: median / p99 / max | exit strain, all: median |\n\
          |---|---|---|---|---|---|---|---|---|\n",
     );
+    // The continuum's integral by third, on its streamlines (tools/ecap_fe).
+    if let Some(e) = fe_entry("segal") {
+        let t = &e["streamline_thirds"]["core"];
+        let q = |th: &str| {
+            ["cl_median", "cl_max"]
+                .iter()
+                .map(|k| t[th][*k].as_f64().map_or("–".into(), |x| format!("{x:.3}")))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        };
+        let _ = writeln!(
+            m,
+            "| continuum | `tools/ecap_fe` segal, {} mesh, streamlines: median / max | | | {} | {} | {} | | |",
+            e["mesh"]["mesh_name"].as_str().unwrap_or("?"),
+            q("floor"),
+            q("middle"),
+            q("inner")
+        );
+    }
     let st = |v: &Value, keys: &[&str]| {
         keys.iter()
             .map(|k| v[*k].as_f64().map_or("–".into(), |x| format!("{x:.3}")))
@@ -589,6 +608,37 @@ fn noise_table(done: &[Done]) -> String {
         );
     }
     m
+}
+
+/// The continuum reference of `tools/ecap_fe` (its `reference.json`), read at build time.
+const FE_REFERENCE: &str = include_str!("../../tools/ecap_fe/reference.json");
+
+/// The continuum reference's entry for a die scene: the finest converged frictionless entry
+/// of its case at Φ = 90°, sharp corners, with the scene's can (segal: `segal`; mg_bare, fe_can,
+/// al_can: the perfectly plastic `*_pp` cases, 1 mm cans).
+fn fe_entry(scene: &str) -> Option<Value> {
+    let (case, can) = match scene {
+        "segal" | "noise_1" | "noise_0.5" | "noise_0.25" => ("segal", 0.0),
+        "mg_bare" => ("mg_bare_pp", 0.0),
+        "fe_can" => ("fe_can_pp", 0.001),
+        "al_can" => ("al_can_pp", 0.001),
+        _ => return None,
+    };
+    let v: Value = serde_json::from_str(FE_REFERENCE).ok()?;
+    let num = |e: &Value, k: &str| e[k].as_f64().unwrap_or(0.0);
+    v["entries"]
+        .as_array()?
+        .iter()
+        .filter(|e| {
+            e["case"] == case
+                && num(e, "phi_deg") == 90.0
+                && num(e, "psi_arc_deg") == 0.0
+                && num(e, "friction_tresca_m") == 0.0
+                && (num(e, "can_thickness") - can).abs() < 1e-9
+                && e["converged_overall"] == true
+        })
+        .max_by_key(|e| e["mesh"]["n_elements"].as_u64().unwrap_or(0))
+        .cloned()
 }
 
 /// The main body of a die scene: the core of a canned billet, else the billet.
@@ -618,6 +668,25 @@ fn confinement_checks(done: &[Done]) -> Vec<Check> {
         .find(|d| d.case.id == "mg_bare")
         .and_then(|d| plane(d, "s1_ratio"));
     let mut out = Vec::new();
+    if let Some(d) = done.iter().find(|d| d.case.id == "mg_bare") {
+        let eta = plane(d, "eta");
+        let fe =
+            fe_entry("mg_bare").and_then(|e| e["shear_plane"]["core"]["plastic"]["eta"].as_f64());
+        out.push(Check {
+            case: d.case.id,
+            what: "bare Mg: shear-plane η against the continuum".into(),
+            command: d.command.clone(),
+            result: eta.map_or("–".into(), |v| format!("{v:+.3}").replace('-', "−")),
+            reference: fe.map_or("–".into(), |v| {
+                format!("tools/ecap_fe (perfectly plastic) {v:+.3}").replace('-', "−")
+            }),
+            bar: "±0.1".into(),
+            pass: match (eta, fe) {
+                (Some(a), Some(b)) => Some((a - b).abs() <= 0.1),
+                _ => None,
+            },
+        });
+    }
     for d in done
         .iter()
         .filter(|d| ["fe_can", "al_can"].contains(&d.case.id))
@@ -669,8 +738,8 @@ fn confinement_checks(done: &[Done]) -> Vec<Check> {
 /// over the window's samples), the force balance, and the can's own state.
 fn confinement_table(done: &[Done]) -> String {
     let mut m = String::from(
-        "| scene | body | σ_m (MPa) | η | σ₁/σ_eq | σ_eq (MPa) | particles on the plane | force balance σ_m (MPa) | σ_m / balance | can: σ_m (MPa), η, σ₁/σ_eq, σ_eq (MPa) |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+        "| scene | body | σ_m (MPa) | η | σ₁/σ_eq | σ_eq (MPa) | particles on the plane | force balance σ_m (MPa) | σ_m / balance | can: σ_m (MPa), η, σ₁/σ_eq, σ_eq (MPa) | continuum (tools/ecap_fe): σ_m (MPa), η, σ₁/σ_eq |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let g =
         |d: &Done, b: &str, k: &str| f(&d.summary, &format!("measured.shear_plane.bodies.{b}.{k}"));
@@ -696,9 +765,19 @@ fn confinement_table(done: &[Done]) -> String {
         } else {
             "–".into()
         };
+        let fe = fe_entry(d.case.id).map_or("–".into(), |e| {
+            let p = &e["shear_plane"]["core"]["plastic"];
+            format!(
+                "{}, {}, {} ({} mesh)",
+                mpa(p["sigma_m"].as_f64()),
+                r3(p["eta"].as_f64()),
+                r3(p["s1_over_seq"].as_f64()),
+                e["mesh"]["mesh_name"].as_str().unwrap_or("?")
+            )
+        });
         let _ = writeln!(
             m,
-            "| `{}` | {b} | {} | {} | {} | {} | {} | {} | {} | {can} |",
+            "| `{}` | {b} | {} | {} | {} | {} | {} | {} | {} | {can} | {fe} |",
             d.case.id,
             mpa(g(d, b, "sigma_m_pa")),
             r3(g(d, b, "eta")),
@@ -911,4 +990,37 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     // A miss is a result, not a failure of the command: the report says which.
     eprintln!("{passed} of {} checks pass", cs.len());
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The continuum reference is strict JSON (serde_json refuses NaN and Infinity) and holds
+    /// a converged frictionless entry for every die scene that validate compares, each
+    /// reproducing its closed form: Segal's σ_m = −k within 5 %, the bare billet's
+    /// η = −1/√3 within 0.05 and the iron can's section-mean σ_m within 10 % of the balance.
+    #[test]
+    fn continuum_reference_has_every_die_case_and_its_closed_forms() {
+        for scene in ["segal", "mg_bare", "fe_can", "al_can"] {
+            assert!(fe_entry(scene).is_some(), "{scene}: no entry");
+        }
+        let s = fe_entry("segal").unwrap();
+        let k = 45.0e6 / 3f64.sqrt();
+        let sm = s["shear_plane"]["core"]["plastic"]["sigma_m"]
+            .as_f64()
+            .unwrap();
+        assert!((sm + k).abs() / k < 0.05, "segal σ_m {sm}");
+        let b = fe_entry("mg_bare").unwrap();
+        let eta = b["shear_plane"]["core"]["plastic"]["eta"].as_f64().unwrap();
+        assert!((eta + 1.0 / 3f64.sqrt()).abs() < 0.05, "bare η {eta}");
+        let fe = fe_entry("fe_can").unwrap();
+        let bal = fe["force_balance_sigma_m"].as_f64().unwrap();
+        let line = &fe["shear_plane_line"];
+        let mean = line["sigma_m_line_mean"].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            (mean - bal).abs() / bal.abs() < 0.10,
+            "section mean {mean} against {bal}"
+        );
+    }
 }

@@ -17,6 +17,18 @@ def _default(o):
     raise TypeError(type(o))
 
 
+def strict(o):
+    """The same data with every non-finite float as None, so the file is strict JSON
+    (the Rust side reads it with serde_json, which refuses NaN and Infinity)."""
+    if isinstance(o, dict):
+        return {k: strict(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [strict(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    return o
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m ecap_fe",
                                  description="Steady rigid-viscoplastic FE reference for 2D ECAP")
@@ -51,7 +63,7 @@ def main(argv=None):
         results.append(r)
         if a.out:
             with open(a.out, "w") as f:
-                json.dump(results if len(runs) > 1 else results[0], f, indent=1, default=_default)
+                json.dump(strict(results if len(runs) > 1 else results[0]), f, indent=1, default=_default, allow_nan=False)
     return 0
 
 

@@ -5,7 +5,7 @@ import os
 import time
 
 from .cases import run_case
-from .__main__ import _default
+from .__main__ import _default, strict
 
 PLAN = [
     # (case, mesh, can_thickness, phi, er_rel[, outer-arc Psi])
@@ -57,7 +57,7 @@ def main(argv=None):
         data["entries"].append(r)
         data["generated"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         with open(a.out + ".tmp", "w") as f:
-            json.dump(data, f, indent=1, default=_default)
+            json.dump(strict(data), f, indent=1, default=_default, allow_nan=False)
         os.replace(a.out + ".tmp", a.out)
 
 
