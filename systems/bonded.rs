@@ -139,17 +139,30 @@ pub fn bonded_rates(
         let Some((l, div)) = s else {
             continue;
         };
-        let d = &mut den[i];
-        let rate = d.rho * div;
-        d.drho += rate;
-        d.rho += dt * rate;
-        d.p = mat[i].pressure(d.rho);
-        let s = &mut sr[i];
-        s.d[0] += l[0];
-        s.d[1] += l[3];
-        s.d[2] += 0.5 * (l[1] + l[2]);
-        s.w += 0.5 * (l[1] - l[2]);
+        let rate = den[i].rho * div;
+        add_rates(&mut den[i], &mut sr[i], &mat[i], dt, rate, &l);
     }
+}
+
+/// Adds pairs' terms found after the density and strain-rate pass to a particle: `drho` to
+/// its density rate and, over the last drift `dt`, to its density and pressure; the velocity
+/// gradient `l` (xx, xy, yx, yy) to its strain rate and spin. The bonded interface and the
+/// ghost walls both add theirs this way.
+pub(crate) fn add_rates(
+    d: &mut Density,
+    s: &mut StrainRate,
+    mat: &Material,
+    dt: f64,
+    drho: f64,
+    l: &[f64; 4],
+) {
+    d.drho += drho;
+    d.rho += dt * drho;
+    d.p = mat.pressure(d.rho);
+    s.d[0] += l[0];
+    s.d[1] += l[3];
+    s.d[2] += 0.5 * (l[1] + l[2]);
+    s.w += 0.5 * (l[1] - l[2]);
 }
 
 /// The interface terms of the momentum (17) and energy (18) equations.

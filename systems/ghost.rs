@@ -667,15 +667,7 @@ pub fn ghost_rates(
         for (p, on) in flags {
             gw.on[p] = on;
         }
-        let d = &mut den[i];
-        d.drho += div;
-        d.rho += dt * div;
-        d.p = mat[i].pressure(d.rho);
-        let s = &mut sr[i];
-        s.d[0] += l[0];
-        s.d[1] += l[3];
-        s.d[2] += 0.5 * (l[1] + l[2]);
-        s.w += 0.5 * (l[1] - l[2]);
+        crate::systems::bonded::add_rates(&mut den[i], &mut sr[i], &mat[i], dt, div, &l);
     }
 }
 
