@@ -1559,6 +1559,16 @@ fn check_probes(scene: &Scene) -> Result<(), Invalid> {
     range("probes.radius", p.radius, 0.0, 1.0, false)
 }
 
+/// A measurement's time window `measure.N.window`: finite, t0 < t1.
+fn check_window(f: &str, window: (f64, f64)) -> Result<(), Invalid> {
+    ensure(
+        window.0 < window.1 && window.0.is_finite() && window.1.is_finite(),
+        &format!("{f}.window"),
+        format!("{window:?}"),
+        "t0 < t1",
+    )
+}
+
 /// Measurements name tracked points and axes, regions and time windows.
 fn check_measures(scene: &Scene) -> Result<(), Invalid> {
     let tracked: std::collections::BTreeSet<&str> =
@@ -1582,12 +1592,7 @@ fn check_measures(scene: &Scene) -> Result<(), Invalid> {
             }
             Measure::RegionMean { region, window, .. } => {
                 check_rect(&format!("{f}.region"), region)?;
-                ensure(
-                    window.0 < window.1 && window.0.is_finite() && window.1.is_finite(),
-                    &format!("{f}.window"),
-                    format!("{window:?}"),
-                    "t0 < t1",
-                )?;
+                check_window(&f, *window)?;
             }
             Measure::ShearPlane {
                 window, half_width, ..
@@ -1598,12 +1603,7 @@ fn check_measures(scene: &Scene) -> Result<(), Invalid> {
                     "none",
                     "a scene with a die (the shear plane is the die's)",
                 )?;
-                ensure(
-                    window.0 < window.1 && window.0.is_finite() && window.1.is_finite(),
-                    &format!("{f}.window"),
-                    format!("{window:?}"),
-                    "t0 < t1",
-                )?;
+                check_window(&f, *window)?;
                 ensure(
                     *half_width > 0.0 && half_width.is_finite(),
                     &format!("{f}.half_width"),
